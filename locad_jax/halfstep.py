@@ -1,0 +1,236 @@
+"""One half step of stance: the inverted pendulum from one leg angle to another.
+
+Between events the stance dynamics ``theta'' = sin(theta) - a cos(theta) +
+s tau(theta)`` have a constant belt acceleration ``a`` and exoskeleton switch
+``s``, so the speed is known in closed form (energy integral)::
+
+    omega^2(theta) = omega_c^2 + 2 (cos theta_c - cos theta)
+                     - 2 a (sin theta - sin theta_c) + 2 s (U(theta) - U(theta_c))
+
+and only the duration ``integral dtheta / omega`` needs quadrature. Events
+are belt-schedule knots (``a`` changes) and the exoskeleton's switch-on time;
+a half step is split into a fixed, static number of such segments, each
+integrated with Gauss-Legendre quadrature (split at the torque's kinks), and
+an event inside a segment is located by Newton's method in theta on the
+Legendre interpolant of the integrand through the quadrature nodes. All work
+is fixed-size, so the function is smooth, vmappable and differentiable.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import devices, schedule as sch
+
+
+class Quadrature(NamedTuple):
+    """Static numerics of the half step (hashable).
+
+    Attributes:
+      nodes: Gauss-Legendre nodes per sub-interval for durations; an event
+        inside a segment is located on the Legendre interpolant of 1/omega
+        through the same nodes.
+      newton_iters: Newton iterations per event.
+      segments: time segments per half step (1 + events it can hold).
+      exo: whether the exoskeleton is present (adds kink sub-intervals).
+    """
+
+    nodes: int = 12
+    newton_iters: int = 3
+    segments: int = 2
+    exo: bool = False
+
+
+def _gauss(n: int):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return jnp.asarray(x), jnp.asarray(w)
+
+
+def _legendre_matrix(n: int):
+    """(n, n) map from integrand values at the Gauss nodes to Legendre coefficients."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    V = np.stack([np.polynomial.legendre.Legendre.basis(k)(x) for k in range(n)])
+    return jnp.asarray((2 * np.arange(n)[:, None] + 1) / 2 * w[None, :] * V)
+
+
+class _Law(NamedTuple):
+    """Force law of one segment: omega^2 as a function of theta."""
+
+    theta_c: jnp.ndarray
+    w2_c: jnp.ndarray
+    a: jnp.ndarray
+    exo_on: jnp.ndarray
+    exo: devices.Exoskeleton | None
+
+    def omega_sq(self, theta):
+        w2 = (self.w2_c + 2.0 * (jnp.cos(self.theta_c) - jnp.cos(theta))
+              - 2.0 * self.a * (jnp.sin(theta) - jnp.sin(self.theta_c)))
+        if self.exo is None:
+            return w2
+        pot = devices.potential(self.exo, theta) - devices.potential(self.exo, self.theta_c)
+        return w2 + 2.0 * self.exo_on * pot
+
+    def accel(self, theta):
+        acc = jnp.sin(theta) - self.a * jnp.cos(theta)
+        if self.exo is None:
+            return acc
+        return acc + self.exo_on * devices.torque(self.exo, theta)
+
+
+def _edges(lo, hi, law: _Law, quad: Quadrature):
+    if not quad.exo:
+        return jnp.stack([lo]), jnp.stack([hi])
+    k = jnp.clip(devices.kinks(law.exo), lo, hi)
+    e = jnp.concatenate([jnp.stack([lo]), k, jnp.stack([hi])])
+    return e[:-1], e[1:]
+
+
+class _Quad(NamedTuple):
+    """Gauss-Legendre quadrature of 1/omega on sub-intervals [a_s, b_s]."""
+
+    total: jnp.ndarray   # () duration over the whole range
+    theta: jnp.ndarray   # (S, N) nodes
+    w2: jnp.ndarray      # (S, N) omega^2 at the nodes
+    a: jnp.ndarray       # (S,)
+    b: jnp.ndarray       # (S,)
+    coef: jnp.ndarray    # (S, N) Legendre coefficients of 1/omega per sub-interval
+
+    def time_to(self, theta):
+        """Duration from the range's start to ``theta``, and d/dtheta of it."""
+        n = self.coef.shape[1]
+        half = 0.5 * (self.b - self.a)
+        safe = jnp.where(half > 0, half, 1.0)
+        u = jnp.clip((theta - 0.5 * (self.a + self.b)) / safe, -1.0, 1.0)
+        c = [self.coef[:, k] for k in range(n)]
+        # Legendre recurrence; the antiderivative of P_k from -1 is (P_{k+1} - P_{k-1}) / (2k + 1).
+        p_prev, p_cur = jnp.ones_like(u), u
+        anti = c[0] * (u + 1.0)
+        rate = c[0] + c[1] * u
+        for k in range(1, n):
+            p_next = ((2 * k + 1) * u * p_cur - k * p_prev) / (k + 1)
+            anti = anti + c[k] * (p_next - p_prev) / (2 * k + 1)
+            if k + 1 < n:
+                rate = rate + c[k + 1] * p_next
+            p_prev, p_cur = p_cur, p_next
+        inside = (theta >= self.a) & (theta <= self.b) & (half > 0)
+        n_in = jnp.maximum(jnp.sum(inside), 1)
+        return jnp.sum(half * anti), jnp.sum(jnp.where(inside, rate, 0.0)) / n_in
+
+
+def _quadrature(lo, hi, law: _Law, quad: Quadrature, n: int, interp: bool = False) -> _Quad:
+    x, w = _gauss(n)
+    a, b = _edges(lo, hi, law, quad)
+    half = 0.5 * (b - a)
+    th = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
+    w2 = law.omega_sq(th)
+    inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
+    total = jnp.sum(half[:, None] * w[None, :] * inv)
+    coef = jnp.sum(inv[:, None, :] * _legendre_matrix(n)[None], axis=-1) if interp else None
+    return _Quad(total, th, w2, a, b, coef)
+
+
+def _min_omega_sq(lo, hi, law: _Law, q: _Quad):
+    """Smallest omega^2 on [lo, hi]: nodes inside, ends and the critical angle atan(a)."""
+    crit = jnp.clip(jnp.arctan(law.a), lo, hi)
+    ends = jnp.stack([law.omega_sq(lo), law.omega_sq(hi), law.omega_sq(crit)])
+    inside = (q.theta >= lo) & (q.theta <= hi)
+    return jnp.minimum(jnp.min(ends), jnp.min(jnp.where(inside, q.w2, jnp.inf)))
+
+
+def _locate(lo, hi, dt, law: _Law, q: _Quad, iters: int):
+    """Angle in [lo, hi] reached after time ``dt``: Newton on the interpolated duration."""
+    om = jnp.sqrt(jnp.maximum(law.w2_c, 1e-300))
+    th = jnp.clip(lo + om * dt + 0.5 * law.accel(lo) * dt * dt, lo, hi)
+    for _ in range(iters):
+        t, rate = q.time_to(th)
+        th = jnp.clip(th - (t - dt) / rate, lo, hi)
+    return th
+
+
+class HalfStep(NamedTuple):
+    """Result of a half step (scalars).
+
+    Attributes:
+      t: end time.
+      omega: end speed d theta/dt.
+      dy: foot displacement over the half step (integral of belt speed).
+      fallen: the walker cannot reach the target angle.
+    """
+
+    t: jnp.ndarray
+    omega: jnp.ndarray
+    dy: jnp.ndarray
+    fallen: jnp.ndarray
+
+
+def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
+              exo: devices.Exoskeleton, quad: Quadrature) -> HalfStep:
+    """Integrate stance from angle ``theta0`` at time ``t0`` to ``theta1``.
+
+    Args:
+      theta0, omega0, t0: start angle (rad), speed (> 0) and time.
+      theta1: target angle (> theta0).
+      belt: belt under the stance foot (0 or 1), static.
+      schedule: belt schedule.
+      exo: exoskeleton (torque from ``exo.start_time`` on).
+      quad: static numerics.
+
+    Returns:
+      A :class:`HalfStep`.
+    """
+    theta_c, w2_c, t_c, t_phase = theta0, omega0 * omega0, t0, t0
+    dy = jnp.zeros_like(t0)
+    fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
+    done = fallen
+    for seg in range(quad.segments):
+        a = sch.accel(schedule, t_phase, belt)
+        if quad.exo:
+            law = _Law(theta_c, w2_c, a, (t_phase >= exo.start_time).astype(t0.dtype), exo)
+        else:
+            law = _Law(theta_c, w2_c, a, 0.0, None)
+        last = seg == quad.segments - 1
+        q = _quadrature(theta_c, theta1, law, quad, quad.nodes, interp=not last)
+        t_full = q.total
+        fell_full = ~(_min_omega_sq(theta_c, theta1, law, q) > 0.0)
+        if last:
+            finish, theta_s, t_s, fell = ~done, theta1, t_full, fell_full
+            t_ev = t_phase
+        else:
+            t_ev = sch.next_knot(schedule, t_phase)
+            if quad.exo:
+                t_ev = jnp.where(t_phase < exo.start_time,
+                                 jnp.minimum(t_ev, exo.start_time), t_ev)
+            gap = t_ev - t_c
+            event = fell_full | (t_full > gap)
+            theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q,
+                               quad.newton_iters)
+            t_part, _ = q.time_to(theta_ev)
+            fell_part = ~(_min_omega_sq(theta_c, theta_ev, law, q) > 0.0)
+            theta_s = jnp.where(event, theta_ev, theta1)
+            t_s = jnp.where(event, t_part, t_full)
+            fell = jnp.where(event, fell_part, fell_full)
+            finish = ~done & ~event
+        active = ~done
+        v0 = sch.speed(schedule, t_c, belt)
+        dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)
+        w2_s = law.omega_sq(theta_s)
+        fallen = fallen | (active & fell)
+        theta_c = jnp.where(active, theta_s, theta_c)
+        w2_c = jnp.where(active, w2_s, w2_c)
+        t_c = jnp.where(active, t_c + t_s, t_c)
+        t_phase = jnp.where(active & ~finish, t_ev, t_phase)
+        done = done | finish | fallen
+    return HalfStep(t=t_c, omega=jnp.sqrt(jnp.maximum(w2_c, 0.0)), dy=dy, fallen=fallen)
+
+
+def segments_for(schedule: sch.BeltSchedule, exo: bool, max_half_step: float = 4.0) -> int:
+    """Static number of segments so that no half step runs out of them.
+
+    A half step lasting at most ``max_half_step`` (non-dimensional; a normal
+    one lasts about 0.85) holds at most ``floor(max_half_step / gap) + 1``
+    knots, plus the exoskeleton's switch-on.
+    """
+    gap = sch.min_knot_gap(schedule)
+    knots = 1 if not np.isfinite(gap) else int(max_half_step // gap) + 1
+    return 1 + knots + int(exo)

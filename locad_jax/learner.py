@@ -1,0 +1,77 @@
+"""The reinforcement learner: internal models from exploration, eq. 5-7.
+
+Over the last ``W`` strides the learner fits, by ordinary least squares with
+a constant column, the dynamics model ``x' = A x + B p + C`` and the
+performance model ``J = F x + G p + H`` (``x`` is the mid-stance state
+without its first entry, theta, which is ~0 and would make the fit
+singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
+"""
+
+import jax
+import jax.numpy as jnp
+
+
+def least_squares(Z, Y):
+    """Least-squares coefficients of ``Y ~ Z beta + intercept``.
+
+    Columns are centred (this absorbs the constant column exactly) and
+    scaled to unit norm before the normal equations are solved by a
+    Cholesky factorisation: fixed-size, vmappable work whose error
+    (~cond^2 eps, ~1e-8 relative at the collinear strides after a split) is
+    far below the learner's sensitivity.
+
+    Args:
+      Z: (W, n) regressors (no constant column).
+      Y: (W, m) targets.
+
+    Returns:
+      ``(beta (n, m), intercept (m,), newest residual (m,))``.
+    """
+    zm, ym = jnp.mean(Z, axis=0), jnp.mean(Y, axis=0)
+    Zc, Yc = Z - zm, Y - ym
+    scale = jnp.sqrt(jnp.sum(Zc * Zc, axis=0))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    Zs = Zc / scale
+    factor = jax.scipy.linalg.cho_factor(Zs.T @ Zs)
+    beta = jax.scipy.linalg.cho_solve(factor, Zs.T @ Yc) / scale[:, None]
+    return beta, ym - zm @ beta, Yc[-1] - Zc[-1] @ beta
+
+
+def asymptotic_gradient(A, B, F, G, internal_model: bool):
+    """Gradient of the steady-state cost (eq. 7): (8,).
+
+    Args:
+      A: (4, 4), B: (4, 8) dynamics model; F: (4,), G: (8,) cost model.
+      internal_model: static; False returns G (one-stride gradient).
+    """
+    if not internal_model:
+        return G
+    z = jnp.linalg.solve((jnp.eye(A.shape[0]) - A).T, F)
+    return B.T @ z + G
+
+
+def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool):
+    """Fit the internal models on a window and return the gradient.
+
+    Args:
+      hist_x: (W, 4) states x_i; hist_p: (W, 8) tried controllers p_try,i;
+      hist_next_x: (W, 4) next states x_{i+1}; hist_J: (W,) sensed costs.
+      internal_model: static switch of :func:`asymptotic_gradient`.
+
+    Returns:
+      ``(g (8,), newest residual of the J model)``.
+    """
+    nx = hist_x.shape[1]
+    Z = jnp.concatenate([hist_x, hist_p], axis=1)
+    Y = jnp.concatenate([hist_next_x, hist_J[:, None]], axis=1)
+    beta, _, res = least_squares(Z, Y)
+    A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
+    F, G = beta[:nx, nx], beta[nx:, nx]
+    return asymptotic_gradient(A, B, F, G, internal_model), res[nx]
+
+
+def gradient_step(g, learning_rate, radius):
+    """``-alpha g``, rescaled to length ``radius`` if longer (trust region)."""
+    dg = -learning_rate * g
+    norm = jnp.sqrt(jnp.sum(dg * dg))
+    return dg * jnp.where(norm > radius, radius / jnp.where(norm > 0, norm, 1.0), 1.0)

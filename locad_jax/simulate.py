@@ -1,0 +1,225 @@
+"""Public entry points: one participant (`simulate`) and a population.
+
+``simulate`` scans :func:`locad_jax.strides.stride` over strides;
+``simulate_population`` vmaps it over participants' keys, parameters (any
+leaf of :class:`Params` with a leading axis), schedules and noise. Both are
+jitted here, at the public boundary, after their inputs are validated.
+"""
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import constants as C
+from . import noise as noise_mod
+from . import schedule as sch
+from .params import Config, Params, as_arrays, validate_params
+from .strides import Carry, init_carry, stride
+
+
+class SimResult(NamedTuple):
+    """Output of a simulation (a leading participant axis for a population).
+
+    Attributes:
+      records: dict of per-stride arrays, (R, ...) with R recorded strides.
+      stride: (R,) 0-based index of each recorded stride.
+      fallen: () bool, whether the walker fell.
+      fall_stride: () int, 0-based stride of the fall (-1: none).
+      carry: final :class:`Carry` (pass it back to continue the run).
+    """
+
+    records: dict
+    stride: jnp.ndarray
+    fallen: jnp.ndarray
+    fall_stride: jnp.ndarray
+    carry: Carry
+
+
+def participant_keys(seed: int, n: int, start: int = 0):
+    """Keys of participants ``start .. start + n - 1``: independent of ``n``."""
+    base = jax.random.key(seed)
+    return jax.vmap(lambda j: jax.random.fold_in(base, j))(jnp.arange(start, start + n))
+
+
+def _run(key, params: Params, schedule, p_default, carry, noise, config: Config):
+    """Scan ``config.n_strides`` strides from ``carry`` (one participant)."""
+    n, k = config.n_strides, config.record_every
+    nb = -(-n // k)
+    end = carry.i + n
+    blocks = None
+    if noise is not None:
+        pad = nb * k - n
+        blocks = jax.tree_util.tree_map(
+            lambda a: jnp.concatenate([a, jnp.zeros((pad,) + a.shape[1:], a.dtype)])
+            .reshape((nb, k) + a.shape[1:]), noise)
+
+    def draws(c, zs, j):
+        if zs is None:
+            return noise_mod.draw(key, c.i)
+        return jax.tree_util.tree_map(lambda a: a[j], zs)
+
+    def block(c, zs):
+        c, rec = stride(c, draws(c, zs, 0), params, schedule, p_default, config)
+
+        def inner(j, c):
+            c2, _ = stride(c, draws(c, zs, j), params, schedule, p_default, config)
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(c.i < end, a, b), c2, c)
+
+        return jax.lax.fori_loop(1, k, inner, c), rec
+
+    start = carry.i
+    carry, recs = jax.lax.scan(block, carry, blocks, length=nb)
+    strides = start + k * jnp.arange(nb, dtype=jnp.int32)
+    return SimResult(recs, strides, carry.fallen, carry.fall_stride, carry)
+
+
+def _single(key, params, schedule, p_default, carry, noise, config):
+    if carry is None:
+        carry = init_carry(schedule, config, p_default)
+    return _run(key, params, schedule, p_default, carry, noise, config)
+
+
+_single_jit = jax.jit(_single, static_argnames=("config",))
+
+
+def _check_schedule(schedule, batch=None) -> sch.BeltSchedule:
+    if not isinstance(schedule, sch.BeltSchedule):
+        schedule = sch.make_schedule(schedule)
+    t = np.asarray(schedule.t)
+    ok = t.ndim == 1 or (batch is not None and t.ndim == 2 and t.shape[0] == batch)
+    if not ok or np.asarray(schedule.v).shape != t.shape + (2,):
+        raise ValueError(f"schedule: knot times of shape {t.shape} and speeds of shape "
+                         f"{np.asarray(schedule.v).shape} do not fit"
+                         + ("" if batch is None else f" a population of {batch}"))
+    if t.shape[-1] < 2:
+        raise ValueError("schedule: needs at least 2 knots (use make_schedule)")
+    return sch.BeltSchedule(jnp.asarray(schedule.t, jnp.float64), jnp.asarray(schedule.v, jnp.float64))
+
+
+def _check_key(key, batch=None):
+    if key is None:
+        return None
+    key = jnp.asarray(key) if not jax.dtypes.issubdtype(jnp.asarray(key).dtype, jax.dtypes.prng_key) else key
+    if not jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.wrap_key_data(jnp.asarray(key, jnp.uint32))
+    want = () if batch is None else (batch,)
+    if key.shape != want:
+        raise ValueError(f"key: expected {'one key' if batch is None else f'{batch} keys'}, "
+                         f"got key array of shape {key.shape}")
+    return key
+
+
+def _p_default(p_default):
+    p = np.asarray(C.DEFAULT_P if p_default is None else p_default, dtype=np.float64)
+    if p.shape != (8,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"p_default: expected 8 finite numbers, got shape {p.shape}")
+    return jnp.asarray(p)
+
+
+def simulate(key, params: Params = Params(), schedule=None, config: Config = Config(), *,
+             noise: noise_mod.Noise | None = None, carry: Carry | None = None,
+             p_default=None) -> SimResult:
+    """Simulate one participant for ``config.n_strides`` strides.
+
+    Args:
+      key: a JAX key (or None when ``noise`` is given).
+      params: traced parameters (scalars).
+      schedule: :class:`BeltSchedule` or rows ``[t, v1, v2]``.
+      config: static configuration.
+      noise: explicit standard-normal streams of shape (n_strides, ...)
+        instead of drawing them from ``key``.
+      carry: continue from this carry (a previous result's ``carry``).
+      p_default: (8,) default controller (the memory's anchor).
+
+    Returns:
+      :class:`SimResult`.
+
+    Example:
+      >>> from locad_jax import simulate, Config, participant_keys
+      >>> res = simulate(participant_keys(0, 1)[0], schedule=[[0, -0.35, -0.35]],
+      ...                config=Config(n_strides=40))
+      >>> res.records["J"].shape
+      (40,)
+    """
+    if schedule is None:
+        raise ValueError("schedule: required (a BeltSchedule or rows [t, v1, v2])")
+    validate_params(params)
+    schedule = _check_schedule(schedule)
+    if noise is None:
+        key = _check_key(key)
+        if key is None:
+            raise ValueError("key: required when no explicit noise is given")
+    else:
+        noise_mod.validate(noise, config.n_strides)
+        noise = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), noise)
+        key = None
+    return _single_jit(key, as_arrays(params), schedule, _p_default(p_default), carry, noise,
+                       config=config)
+
+
+def _axes(tree, batched_ndim):
+    """vmap axes: 0 for leaves with more dims than unbatched, else None."""
+    return jax.tree_util.tree_map(lambda x: 0 if np.ndim(x) > batched_ndim else None, tree)
+
+
+def _population(keys, params, schedule, p_default, carry, noise, *, config, axes_def, axes_leaves):
+    in_axes = jax.tree_util.tree_unflatten(axes_def, axes_leaves)
+    return jax.vmap(functools.partial(_single, config=config), in_axes=in_axes)(
+        keys, params, schedule, p_default, carry, noise)
+
+
+_population_jit = jax.jit(_population, static_argnames=("config", "axes_def", "axes_leaves"))
+
+
+def simulate_population(keys, params: Params = Params(), schedule=None,
+                        config: Config = Config(), *, noise: noise_mod.Noise | None = None,
+                        carry: Carry | None = None, p_default=None) -> SimResult:
+    """Simulate a population: vmapped over keys, parameters, schedules, noise.
+
+    Args:
+      keys: (P,) keys, one per participant (see :func:`participant_keys`),
+        or None with explicit ``noise``.
+      params: each leaf a scalar (shared) or (P,) (per participant).
+      schedule: one schedule, or a batched one with knot arrays (P, K), (P, K, 2).
+      config: static configuration.
+      noise: explicit streams with a leading participant axis (P, n_strides, ...).
+      carry: batched carry to continue from.
+      p_default: (8,) default controller.
+
+    Returns:
+      :class:`SimResult` with a leading participant axis on every array.
+      Row i equals ``simulate`` with row i's key, parameters and schedule.
+    """
+    if schedule is None:
+        raise ValueError("schedule: required (a BeltSchedule or rows [t, v1, v2])")
+    if noise is not None:
+        batch = int(np.shape(noise.explore)[0])
+        for name, arr in zip(noise._fields, noise):
+            if np.shape(arr)[:1] != (batch,):
+                raise ValueError(f"noise stream {name!r}: expected a leading axis of {batch}")
+        for j in range(batch):
+            noise_mod.validate(jax.tree_util.tree_map(lambda a: a[j], noise), config.n_strides)
+        noise = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), noise)
+        keys = None
+    else:
+        keys = _check_key(keys, None if keys is None else int(np.shape(keys)[0]))
+        if keys is None:
+            raise ValueError("keys: required when no explicit noise is given")
+        batch = int(keys.shape[0])
+    validate_params(params, batch)
+    schedule = _check_schedule(schedule, batch)
+    params = as_arrays(params)
+    in_axes = (
+        None if keys is None else 0,
+        _axes(params, 0),
+        sch.BeltSchedule(*(0 if schedule.t.ndim == 2 else None,) * 2),
+        None,
+        None if carry is None else 0,
+        None if noise is None else 0,
+    )
+    leaves, treedef = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
+    return _population_jit(keys, params, schedule, _p_default(p_default), carry, noise,
+                           config=config, axes_def=treedef, axes_leaves=tuple(leaves))

@@ -1,0 +1,22 @@
+import os
+
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+from locad_jax import reference  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def ref_dir():
+    """The golden data; missing data is an error, never a skip."""
+    d = reference.reference_dir()
+    if not os.path.isfile(os.path.join(d, "onestep.csv")):
+        raise FileNotFoundError(f"reference data not found at {d!r}: set LOCAD_REFERENCE_DIR")
+    return d
+
+
+@pytest.fixture
+def key():
+    return jax.random.key(0)

@@ -15,7 +15,8 @@ from .halfstep import Quadrature  # noqa: E402
 from .noise import Noise  # noqa: E402
 from .params import Config, Params, RECORD_FIELDS, replace_params  # noqa: E402
 from .schedule import BeltSchedule, make_schedule, pad_schedule  # noqa: E402
-from .simulate import SimResult, participant_keys, simulate, simulate_population  # noqa: E402
+from .simulate import (  # noqa: E402
+    SimResult, init_population_carry, participant_keys, simulate, simulate_population)
 from .strides import Carry, init_carry, stride  # noqa: E402
 from .walker import StepOptions, StepOut, step  # noqa: E402
 
@@ -24,6 +25,6 @@ __version__ = "0.1.0"
 __all__ = [
     "BeltSchedule", "Carry", "Config", "Exoskeleton", "NO_EXO", "Noise", "Params",
     "Quadrature", "RECORD_FIELDS", "SimResult", "StepOptions", "StepOut", "constants",
-    "init_carry", "make_schedule", "pad_schedule", "participant_keys", "replace_params",
+    "init_carry", "init_population_carry", "make_schedule", "pad_schedule", "participant_keys", "replace_params",
     "simulate", "simulate_population", "step", "stride",
 ]

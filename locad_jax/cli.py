@@ -17,7 +17,7 @@ import numpy as np
 
 from . import __version__, experiments, halfstep, plots, writing
 from .params import Config, flat_params, validate_params
-from .simulate import participant_keys, simulate_population
+from .simulate import init_population_carry, participant_keys, simulate_population
 from .table import TABLE_RECORDS, population_table
 
 
@@ -49,7 +49,8 @@ def run_experiment(exp, participants, seed, n_strides, overrides, progress=True)
     quad = halfstep.Quadrature(segments=halfstep.segments_for(schedule, has_exo), exo=has_exo)
     chunk = _chunk(n_strides)
     keys = participant_keys(seed, participants)
-    carry, recs, strides = None, [], []
+    carry = init_population_carry(schedule, Config(n_strides=chunk, quad=quad), participants)
+    recs, strides = [], []
     t0 = time.perf_counter()
     from tqdm import tqdm
     bar = tqdm(total=n_strides, unit="stride", disable=not progress, leave=False)

@@ -130,12 +130,12 @@ def _quadrature(lo, hi, law: _Law, quad: Quadrature, n: int, interp: bool = Fals
     return _Quad(total, th, w2, a, b, coef)
 
 
-def _min_omega_sq(lo, hi, law: _Law, q: _Quad):
-    """Smallest omega^2 on [lo, hi]: nodes inside, ends and the critical angle atan(a)."""
+def _min_omega_sq(lo, hi, w2_hi, law: _Law, q: _Quad):
+    """Smallest omega^2 on [lo, hi] (``w2_hi`` at hi): nodes inside, ends, critical angle atan(a)."""
     crit = jnp.clip(jnp.arctan(law.a), lo, hi)
-    ends = jnp.stack([law.omega_sq(lo), law.omega_sq(hi), law.omega_sq(crit)])
+    ends = jnp.minimum(jnp.minimum(law.w2_c, w2_hi), law.omega_sq(crit))
     inside = (q.theta >= lo) & (q.theta <= hi)
-    return jnp.minimum(jnp.min(ends), jnp.min(jnp.where(inside, q.w2, jnp.inf)))
+    return jnp.minimum(ends, jnp.min(jnp.where(inside, q.w2, jnp.inf)))
 
 
 def _locate(lo, hi, dt, law: _Law, q: _Quad, iters: int):
@@ -192,9 +192,10 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
         last = seg == quad.segments - 1
         q = _quadrature(theta_c, theta1, law, quad, quad.nodes, interp=not last)
         t_full = q.total
-        fell_full = ~(_min_omega_sq(theta_c, theta1, law, q) > 0.0)
+        w2_full = law.omega_sq(theta1)
+        fell_full = ~(_min_omega_sq(theta_c, theta1, w2_full, law, q) > 0.0)
         if last:
-            finish, theta_s, t_s, fell = ~done, theta1, t_full, fell_full
+            finish, theta_s, t_s, fell, w2_s = ~done, theta1, t_full, fell_full, w2_full
             t_ev = t_phase
         else:
             t_ev = sch.next_knot(schedule, t_phase)
@@ -206,15 +207,16 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
             theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q,
                                quad.newton_iters)
             t_part, _ = q.time_to(theta_ev)
-            fell_part = ~(_min_omega_sq(theta_c, theta_ev, law, q) > 0.0)
+            w2_ev = law.omega_sq(theta_ev)
+            fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
             theta_s = jnp.where(event, theta_ev, theta1)
+            w2_s = jnp.where(event, w2_ev, w2_full)
             t_s = jnp.where(event, t_part, t_full)
             fell = jnp.where(event, fell_part, fell_full)
             finish = ~done & ~event
         active = ~done
         v0 = sch.speed(schedule, t_c, belt)
         dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)
-        w2_s = law.omega_sq(theta_s)
         fallen = fallen | (active & fell)
         theta_c = jnp.where(active, theta_s, theta_c)
         w2_c = jnp.where(active, w2_s, w2_c)

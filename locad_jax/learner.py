@@ -32,8 +32,10 @@ def least_squares(Z, Y):
     scale = jnp.sqrt(jnp.sum(Zc * Zc, axis=0))
     scale = jnp.where(scale > 0, scale, 1.0)
     Zs = Zc / scale
-    factor = jax.scipy.linalg.cho_factor(Zs.T @ Zs)
-    beta = jax.scipy.linalg.cho_solve(factor, Zs.T @ Yc) / scale[:, None]
+    n = Z.shape[1]
+    gram = Zs.T @ jnp.concatenate([Zs, Yc], axis=1)          # (n, n + m)
+    factor = jax.scipy.linalg.cho_factor(gram[:, :n])
+    beta = jax.scipy.linalg.cho_solve(factor, gram[:, n:]) / scale[:, None]
     return beta, ym - zm @ beta, Yc[-1] - Zc[-1] @ beta
 
 

@@ -85,6 +85,20 @@ def _single(key, params, schedule, p_default, carry, noise, config):
 _single_jit = jax.jit(_single, static_argnames=("config",))
 
 
+def init_population_carry(schedule, config: Config, n: int, p_default=None) -> Carry:
+    """Batched initial carry of ``n`` participants (one schedule or a batched one).
+
+    Passing it as ``carry`` from the first chunk on keeps one compiled program
+    for every chunk of a long run.
+    """
+    schedule = _check_schedule(schedule, n)
+    p0 = _p_default(p_default)
+    if schedule.t.ndim == 2:
+        return jax.vmap(lambda s: init_carry(s, config, p0))(schedule)
+    c = init_carry(schedule, config, p0)
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), c)
+
+
 def _check_schedule(schedule, batch=None) -> sch.BeltSchedule:
     if not isinstance(schedule, sch.BeltSchedule):
         schedule = sch.make_schedule(schedule)

@@ -59,12 +59,14 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None,
     s0 = jnp.asarray(C.INITIAL_STATE if state is None else state, dtype=jnp.float64)
     t0 = jnp.asarray(t0, dtype=jnp.float64)
     W = config.window
-    z = jnp.zeros
+    def z(shape):
+        return jnp.zeros(shape, jnp.float64)
+
     return Carry(
         i=jnp.asarray(0, jnp.int32), t=t0, s=s0, p_good=p0, g=z(8), M=z((8, 2)), e=z(2),
-        c=sch.speeds(schedule, t0), last_J=jnp.asarray(jnp.inf),
+        c=sch.speeds(schedule, t0), last_J=jnp.asarray(jnp.inf, jnp.float64),
         hist_x=z((W, 4)), hist_p=z((W, 8)), hist_nx=z((W, 4)), hist_J=z(W),
-        prev_t2=jnp.asarray(jnp.nan), fallen=jnp.asarray(False),
+        prev_t2=jnp.asarray(jnp.nan, jnp.float64), fallen=jnp.asarray(False),
         fall_stride=jnp.asarray(-1, jnp.int32),
     )
 

@@ -25,6 +25,17 @@ from .protocols import CLASSIC_SPLIT_BELT
 from .simulate import participant_keys, simulate_population
 
 
+_COMPILE_S = []
+
+
+def _on_event(event: str, duration: float, **kwargs):
+    if event.endswith("backend_compile_duration"):
+        _COMPILE_S.append(duration)
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_event)
+
+
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -37,9 +48,9 @@ def run(sizes, n_strides: int, repeats: int = 3,
     rows = []
     for n in sizes:
         keys = participant_keys(0, n)
-        t0 = time.perf_counter()
+        _COMPILE_S.clear()
         jax.block_until_ready(simulate_population(keys, Params(), schedule, config))
-        first = time.perf_counter() - t0
+        compile_s = sum(_COMPILE_S)
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -49,7 +60,7 @@ def run(sizes, n_strides: int, repeats: int = 3,
         rows.append({
             "participants": n, "strides": n_strides, "run_s": wall,
             "run_s_median": statistics.median(walls), "repeats": repeats,
-            "compile_s": max(first - statistics.median(walls), 0.0),
+            "compile_s": compile_s,
             "participant_strides_per_s": n * n_strides / wall,
             "peak_rss_mb": _peak_rss_mb(), "falls": int(res.fallen.sum()),
             "device": jax.devices()[0].device_kind, "platform": platform.machine(),

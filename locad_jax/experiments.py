@@ -1,11 +1,21 @@
-"""Named experiments: a protocol, parameter changes and the figure they reproduce.
+"""Named experiments: the release's 45 run types as data.
 
-Each experiment carries the release's run-type name as an alias. This first
-registry covers the release's classic split-belt family (paper Figs. 2a, 3,
-4a-d); further run types are added as data in the same form.
+An experiment is a protocol, the parameter changes from the defaults, the
+number of strides and the paper figure it reproduces (the release's
+numbering, which predates the paper's: the release's "figure3*" are the
+paper's Fig. 4a-d, "figure4*" its Fig. 5, "figure5*" its Fig. 3). Each
+carries the release's run-type name as an alias. Users add their own in a
+TOML file (:func:`load_toml`).
 """
 
+try:
+    import tomllib
+except ModuleNotFoundError:   # Python < 3.11
+    import tomli as tomllib
 from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
 
 from . import protocols as pr
 from .params import Params, replace_params
@@ -16,12 +26,16 @@ class Experiment(NamedTuple):
 
     Attributes:
       name: readable name (used by the command line).
-      alias: the release's run-type name.
-      figure: the paper figure it reproduces (release numbering in PROTOCOLS.md).
+      alias: the release's run-type name ("" for user experiments).
+      figure: the paper figure it reproduces.
       description: one line.
       protocol: the belt protocol.
-      n_strides: strides simulated by the release.
-      settings: parameter changes from the defaults (``Params`` names).
+      n_strides: strides simulated.
+      settings: parameter changes from the defaults (``Params`` names,
+        ``exo.<field>`` for the exoskeleton).
+      learning_rate_spread: per-participant learning rate
+        ``alpha (1 + spread n)``, ``n ~ N(0, 1)`` (the release's
+        inter-participant variability).
     """
 
     name: str
@@ -31,56 +45,130 @@ class Experiment(NamedTuple):
     protocol: pr.Protocol
     n_strides: int
     settings: dict
+    learning_rate_spread: float = 0.0
 
     def params(self, **overrides) -> Params:
         """Default parameters with this experiment's settings and ``overrides``."""
         return replace_params(replace_params(Params(), **self.settings), **overrides)
 
+    def population(self, keys, **overrides):
+        """``(params, schedule)`` of a population with one key per participant.
 
-def _classic(name, alias, figure, description, **settings):
-    return Experiment(name, alias, figure, description, pr.CLASSIC_SPLIT_BELT, 3950, settings)
+        Per-participant draws (learning-rate spread, belt noise) use keys
+        folded from the participant's key, apart from its simulation noise.
+        """
+        params = self.params(**overrides)
+        if self.learning_rate_spread:
+            z = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1_000_001)))(keys)
+            params = params._replace(
+                learning_rate=jnp.asarray(params.learning_rate) * (1.0 + self.learning_rate_spread * z))
+        belt_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1_000_002))(keys)
+        schedule = pr.schedules(self.protocol, belt_keys)
+        return params, schedule
 
+    @property
+    def tied(self) -> bool:
+        """Whether the belts are tied throughout (stride frequency is the measure)."""
+        k = self.protocol.knots()
+        return bool((k[:, 1] == k[:, 2]).all())
+
+
+def _e(name, alias, figure, description, protocol, n, spread=0.0, **settings):
+    return Experiment(name, alias, figure, description, protocol, n, settings, spread)
+
+
+_C = pr.CLASSIC_SPLIT_BELT
+_EXO = dict(zip(("exo.magnitude", "exo.half_width", "exo.start_angle"), (0.2, 0.1, 0.1)))
+_EXO_ON = 160.67292700913933   # 50 s after the start (non-dimensional)
 
 _ALL = [
-    _classic("classic-split-belt", "figure2aRegularSplitBelt", "Fig. 2a",
-             "classic split belt, energy plus a small asymmetry cost"),
-    _classic("classic-split-belt-pure-energy", "figure2aRegularSplitBeltPureEnergy", "Fig. 2a",
-             "classic split belt, energy only", lambda_energy=1.0, nominal_energy=0.068),
-    _classic("classic-split-belt-pure-symmetry", "figure2aAndfig8PureSymmetry", "Fig. 2a / 8a",
-             "classic split belt, step-length symmetry only", lambda_energy=0.0,
-             nominal_energy=0.0),
-    _classic("no-learning-no-memory", "figure3aTurnOffMemoryAndLearning", "Fig. 3a (paper 4a)",
-             "learner and memory use switched off", learning_rate=0.0, memory_rate=0.0),
-    _classic("learning-rate-default", "figure3bDifferentLearningRates_Default12", "Fig. 3b",
-             "learning rate 1.2e-4 (default)"),
-    _classic("learning-rate-higher", "figure3bDifferentLearningRates_Higher24", "Fig. 3b",
-             "learning rate 2.4e-4", learning_rate=2.4e-4),
-    _classic("learning-rate-lower", "figure3bDifferentLearningRates_Lower04", "Fig. 3b",
-             "learning rate 4e-5", learning_rate=4e-5),
-    _classic("learning-rate-much-lower", "figure3bDifferentLearningRates_MuchLower001", "Fig. 3b",
-             "learning rate 1e-5", learning_rate=1e-5),
-    _classic("memory-rate-default", "figure3cDifferentLearningRatesTowardMemory_Default01",
-             "Fig. 3c", "rate toward memory 0.01 (default)"),
-    _classic("memory-rate-higher", "figure3cDifferentLearningRatesTowardMemory_Higher05",
-             "Fig. 3c", "rate toward memory 0.05", memory_rate=0.05),
-    _classic("memory-rate-much-higher", "figure3cDifferentLearningRatesTowardMemory_Higher1",
-             "Fig. 3c", "rate toward memory 0.1", memory_rate=0.1),
-    _classic("memory-rate-lower", "figure3cDifferentLearningRatesTowardMemory_Lower002",
-             "Fig. 3c", "rate toward memory 0.002", memory_rate=0.002),
-    _classic("memory-rate-zero", "figure3cDifferentLearningRatesTowardMemory_Zero", "Fig. 3c",
-             "no movement toward memory", memory_rate=0.0),
+    _e("classic-split-belt", "figure2aRegularSplitBelt", "Fig. 2a",
+       "classic split belt, energy plus a small asymmetry cost", _C, 3950),
+    _e("classic-split-belt-pure-energy", "figure2aRegularSplitBeltPureEnergy", "Fig. 2a",
+       "classic split belt, energy only", _C, 3950, lambda_energy=1.0, nominal_energy=0.068),
+    _e("classic-split-belt-pure-symmetry", "figure2aAndfig8PureSymmetry", "Fig. 2a / 8a",
+       "classic split belt, step-length symmetry only", _C, 3950, lambda_energy=0.0,
+       nominal_energy=0.0),
+    _e("tied-speed-changes", "figure2cPagliaraTiedBelt", "Fig. 2c",
+       "tied belts, speed changed every 2 min (Pagliara)", pr.PAGLIARA_TIED, 1000),
+    _e("tied-speed-changes-no-learning", "figure2cPagliaraTiedBelt_NoLearning", "Fig. 2c",
+       "tied speed changes with learning and memory off", pr.PAGLIARA_TIED, 1000,
+       learning_rate=0.0, memory_rate=0.0, memory_formation_rate=0.0),
+    _e("no-learning-no-memory", "figure3aTurnOffMemoryAndLearning", "Fig. 3a (paper 4a)",
+       "classic split belt, learner and memory use off", _C, 3950, learning_rate=0.0,
+       memory_rate=0.0),
 ] + [
-    _classic(f"sensory-noise-{tag}", f"figure3dDifferentSensoryNoiseLevels{alias}", "Fig. 3d",
-             f"energy sensory noise {level:g}" + (" (default)" if level == 1e-4 else ""),
-             **({} if level == 1e-4 else {"energy_noise_mult": level, "energy_noise_add": level}))
-    for tag, alias, level in [
-        ("default", "Default0p0001", 1e-4), ("0.001", "Higher0p001", 1e-3),
-        ("0.01", "Higher0p01", 1e-2), ("0.05", "Higher0p05", 5e-2), ("0.1", "Higher0p1", 0.1),
-        ("0.2", "Higher0p2", 0.2)]
+    _e(f"learning-rate-{tag}", f"figure3bDifferentLearningRates_{alias}", "Fig. 3b (paper 4b)",
+       f"classic split belt, learning rate {lr:g}", _C, 3950,
+       **({} if lr == 1.2e-4 else {"learning_rate": lr}))
+    for tag, alias, lr in [("default", "Default12", 1.2e-4), ("higher", "Higher24", 2.4e-4),
+                           ("lower", "Lower04", 4e-5), ("much-lower", "MuchLower001", 1e-5)]
 ] + [
-    _classic("low-feedback-gains", "figure5SeriesOfFeedbackGainsAndFalling", "Fig. 5 (paper 3)",
-             "all feedback gains x0.075 with velocity and energy noise",
-             energy_noise_add=0.0025, velocity_noise=0.0025, gain_scaling=0.075),
+    _e(f"memory-rate-{tag}", f"figure3cDifferentLearningRatesTowardMemory_{alias}",
+       "Fig. 3c (paper 4c)", f"classic split belt, rate toward memory {r:g}", _C, 3950,
+       **({} if r == 0.01 else {"memory_rate": r}))
+    for tag, alias, r in [("default", "Default01", 0.01), ("higher", "Higher05", 0.05),
+                          ("much-higher", "Higher1", 0.1), ("lower", "Lower002", 0.002),
+                          ("zero", "Zero", 0.0)]
+] + [
+    _e(f"sensory-noise-{tag}", f"figure3dDifferentSensoryNoiseLevels{alias}", "Fig. 3d (paper 4d)",
+       f"classic split belt, energy sensory noise {lvl:g}", _C, 3950,
+       **({} if lvl == 1e-4 else {"energy_noise_mult": lvl, "energy_noise_add": lvl}))
+    for tag, alias, lvl in [("default", "Default0p0001", 1e-4), ("0.001", "Higher0p001", 1e-3),
+                            ("0.01", "Higher0p01", 1e-2), ("0.05", "Higher0p05", 5e-2),
+                            ("0.1", "Higher0p1", 0.1), ("0.2", "Higher0p2", 0.2)]
+] + [
+    _e("savings", "figure4BasicSavingsProtocolTATADefaultMemoryV3", "Fig. 4 (paper 5)",
+       "savings: split, tied washout, split again", pr.SAVINGS_TATA, 5950),
+    _e("savings-no-memory", "figure4BasicSavingsProtocolTATANoMemoryV3", "Fig. 4 (paper 5)",
+       "savings protocol without movement toward memory", pr.SAVINGS_TATA, 5950, memory_rate=0.0),
+    _e("low-feedback-gains", "figure5SeriesOfFeedbackGainsAndFalling", "Fig. 5 (paper 3)",
+       "all feedback gains x0.075 with velocity and energy noise: falls", _C, 3950,
+       energy_noise_add=0.0025, velocity_noise=0.0025, gain_scaling=0.075),
+    _e("interference-tatata", "figure6aInterferenceMaloneBastianTATATA", "Fig. 6a",
+       "A, washout, A, washout, A (Malone & Bastian)", pr.MALONE_BASTIAN_TATATA, 4550, 0.25),
+    _e("interference-tatbta", "figure6aInterferenceMaloneBastianTATBTA", "Fig. 6a",
+       "A, washout, B (belts swapped), washout, A", pr.MALONE_BASTIAN_TATBTA, 4550, 0.25),
+    _e("counter-perturbation-ta", "figure6bInterferenceNewExperimentsTA", "Fig. 6b",
+       "A alone, no washout (new experiment)", pr.NEW_INTERFERENCE_TA, 950, 0.25),
+    _e("counter-perturbation-tba", "figure6bInterferenceNewExperimentsTBA", "Fig. 6b",
+       "B then A without washout (new experiment)", pr.NEW_INTERFERENCE_TBA, 1550, 0.25),
+    _e("abrupt-no-noise", "figure7aAbruptNoNoise", "Fig. 7a",
+       "abrupt split without belt noise", pr.SPLIT_ABRUPT_NO_NOISE, 1350),
+    _e("abrupt-noisy", "figure7aAbruptNoisy", "Fig. 7a",
+       "abrupt split with belt-speed noise on the fast belt", pr.SPLIT_ABRUPT_NOISY, 1350),
+    _e("gelsy-abrupt", "figure7bGradualAbrupt", "Fig. 7b",
+       "abrupt split (Torres-Oviedo & Bastian)", pr.GELSY_ABRUPT, 1000),
+    _e("gelsy-gradual", "figure7bGradualNoNoise", "Fig. 7b",
+       "gradual split without noise (Torres-Oviedo & Bastian)", pr.GELSY_GRADUAL, 1050),
+    _e("gelsy-gradual-noisy", "figure7bGradualNoisy", "Fig. 7b",
+       "gradual split with belt noise (Torres-Oviedo & Bastian)", pr.GELSY_GRADUAL_NOISY, 1050),
+    _e("generalization-awb", "suppfig6aGeneralizationAWB", "Supp. Fig. 6a",
+       "large split A, washout, small split B", pr.GENERALIZATION_AWB, 3750),
+    _e("generalization-b", "suppfig6aGeneralizationB", "Supp. Fig. 6a",
+       "small split B alone", pr.GENERALIZATION_B, 1750),
+    _e("generalization-bwb", "suppfig6aGeneralizationBWB", "Supp. Fig. 6a",
+       "small split B, washout, B again", pr.GENERALIZATION_BWB, 3750),
+    _e("leech-large", "suppfig6bLeech2018PerturbationSizeLarge", "Supp. Fig. 6b",
+       "larger split (Leech 2018)", pr.LEECH_LARGE, 3850),
+    _e("leech-small", "suppfig6bLeech2018PerturbationSizeSmall", "Supp. Fig. 6b",
+       "smaller split (Leech 2018)", pr.LEECH_SMALL, 3850),
+    _e("exo-negative", "suppfigure4ExoStateDependent_negative", "Supp. Fig. 4",
+       "tied belts, resistive state-dependent exoskeleton from 50 s", pr.EXO_TIED, 150,
+       **{**_EXO, "exo.magnitude": -0.2, "exo.start_time": _EXO_ON}),
+    _e("exo-positive", "suppfigure4ExoStateDependent_positive", "Supp. Fig. 4",
+       "tied belts, assistive state-dependent exoskeleton from 50 s", pr.EXO_TIED, 150,
+       **{**_EXO, "exo.start_time": _EXO_ON}),
+    _e("roemmich-abrupt", "suppfigure5RoemmichAbrupt", "Supp. Fig. 5",
+       "abrupt split, washout, re-adaptation (Roemmich 2015)", pr.ROEMMICH_ABRUPT, 1550),
+    _e("roemmich-extended-gradual", "suppfigure5RoemmichExtendedGradual", "Supp. Fig. 5",
+       "gradual split held 10 min, washout, re-adaptation", pr.ROEMMICH_EXTENDED_GRADUAL, 2100),
+    _e("roemmich-gradual", "suppfigure5RoemmichGradual", "Supp. Fig. 5",
+       "gradual split, washout, re-adaptation", pr.ROEMMICH_GRADUAL, 1550),
+    _e("roemmich-gradual-washout", "suppfigure5RoemmichGradualWashout", "Supp. Fig. 5",
+       "abrupt split, gradual washout, re-adaptation", pr.ROEMMICH_GRADUAL_WASHOUT, 1550),
+    _e("roemmich-short-abrupt", "suppfigure5RoemmichShortAbrupt", "Supp. Fig. 5",
+       "short abrupt split, washout, re-adaptation", pr.ROEMMICH_SHORT_ABRUPT, 1100),
 ]
 
 REGISTRY = {e.name: e for e in _ALL}
@@ -94,3 +182,55 @@ def get(name: str) -> Experiment:
         raise ValueError(f"unknown experiment {name!r}; known: {', '.join(REGISTRY)} "
                          "(or a release run-type name, see `locad experiments`)")
     return REGISTRY[key]
+
+
+def load_toml(path) -> Experiment:
+    """A user experiment from TOML, in the vocabulary of the built-in ones::
+
+        name = "my-split"
+        description = "one-minute split"
+        strides = 600
+        ramp_s = 10
+        speeds_in = "m/s"            # or "nondim" (default)
+        learning_rate_spread = 0.0
+        [settings]
+        learning_rate = 2e-4
+        [[phase]]
+        seconds = 120
+        v1 = -1.1
+        v2 = -1.1
+        label = "baseline"
+        [[phase]]
+        seconds = 60
+        v1 = -1.5
+        v2 = -0.75
+        label = "adaptation"
+    """
+    with open(path, "rb") as f:
+        d = tomllib.load(f)
+    known = {"name", "description", "figure", "strides", "ramp_s", "speeds_in", "leg_length",
+             "learning_rate_spread", "settings", "phase"}
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(known)}")
+    for req in ("name", "strides", "phase"):
+        if req not in d:
+            raise ValueError(f"{path}: missing {req!r}")
+    phases = []
+    for j, ph in enumerate(d["phase"]):
+        bad = set(ph) - {"seconds", "minutes", "v1", "v2", "label", "ramp_s"}
+        if bad:
+            raise ValueError(f"{path}: phase {j}: unknown key {sorted(bad)[0]!r}")
+        secs = ph["seconds"] if "seconds" in ph else 60.0 * ph.get("minutes", float("nan"))
+        phases.append(pr.Phase(float(secs), float(ph["v1"]), float(ph.get("v2", ph["v1"])),
+                               ph.get("label", ""), ph.get("ramp_s")))
+    protocol = pr.Protocol(phases, ramp_s=float(d.get("ramp_s", 10.0)),
+                           leg_length=float(d.get("leg_length", 0.95)),
+                           speeds_in=d.get("speeds_in", "nondim"))
+    protocol.knots()   # validates
+    exp = Experiment(d["name"], "", d.get("figure", "user"), d.get("description", ""), protocol,
+                     int(d["strides"]), dict(d.get("settings", {})),
+                     float(d.get("learning_rate_spread", 0.0)))
+    exp.params()       # validates the setting names
+    return exp
+

@@ -280,8 +280,9 @@ def _leech(fast):
 LEECH_LARGE = _leech(-0.55)
 LEECH_SMALL = _leech(-0.416666)
 
+#: Tied belts; the exoskeleton (an experiment setting) switches on at 50 s, in phase 3.
 EXO_TIED = Protocol([_P(15, -0.35, label="baseline"), _P(12, -0.35, label="baseline"),
-                     _P(27, -0.35, label="baseline"), _P(117, -0.35, label="exoskeleton")],
+                     _P(27, -0.35, label="exo on at 50 s"), _P(117, -0.35, label="exoskeleton")],
                     ramp_s=3.0)
 
 #: The release's Roemmich ramps last 3 time units, 3 sqrt(L/g)^-1 s (about 9.64 s).

@@ -140,3 +140,9 @@ def test_toml_experiment(tmp_path):
                  'seconds = 1\nv1 = -1\n')
     with pytest.raises(ValueError, match="learnin_rate"):
         ex.load_toml(f)
+
+
+def test_experiments_page_is_current():
+    here = os.path.dirname(__file__)
+    with open(os.path.join(here, "..", "docs", "EXPERIMENTS.md")) as f:
+        assert f.read() == ex.markdown_table()

@@ -1,0 +1,67 @@
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.optimize import curve_fit
+
+from analysis import fits, measures as am
+
+
+def _curves(rng, n=12, N=400):
+    t = np.arange(N, dtype=float)
+    a0 = rng.uniform(-0.1, 0.1, n)
+    a1 = rng.uniform(-0.3, -0.05, n)
+    tau = rng.uniform(15, 150, n)
+    y = a0[:, None] + a1[:, None] * np.exp(-t[None] / tau[:, None])
+    return t, y + rng.normal(0, 0.004, y.shape), tau
+
+
+def test_exponential_fit_matches_scipy():
+    rng = np.random.default_rng(0)
+    t, y, tau_true = _curves(rng)
+    fit = fits.fit_exponential(t, y)
+    for i in range(y.shape[0]):
+        popt, _ = curve_fit(lambda t, a0, a1, tau: a0 + a1 * np.exp(-t / tau), t, y[i],
+                            p0=[y[i, -1], y[i, 0] - y[i, -1], 50.0], maxfev=20000)
+        assert fit.tau[i] == pytest.approx(popt[2], rel=1e-4)
+        assert fit.a0[i] == pytest.approx(popt[0], abs=1e-6)
+        assert fit.a1[i] == pytest.approx(popt[1], abs=1e-5)
+    assert np.all(np.abs(fit.tau / tau_true - 1) < 0.2)
+
+
+def test_exponential_fit_exact_and_nan():
+    t = np.arange(300.0)
+    y = 0.05 - 0.2 * np.exp(-t / 40.0)
+    y_nan = y.copy()
+    y_nan[[5, 17, 250]] = np.nan
+    fit = fits.fit_exponential(t, np.stack([y, y_nan]))
+    np.testing.assert_allclose(fit.tau, 40.0, rtol=1e-6)
+    np.testing.assert_allclose(fit.a0, 0.05, atol=1e-8)
+
+
+def test_measures_on_synthetic_curves():
+    base = np.zeros((3, 100)) + np.array([[0.0], [0.01], [-0.01]])
+    post = base[:, :1] + 0.2 * np.exp(-np.arange(200) / 20.0)[None]
+    ae = am.after_effect(post, base)
+    np.testing.assert_allclose(ae, np.mean(0.2 * np.exp(-np.arange(8) / 20.0)))
+    adapt = -0.15 + 0.18 * (1 - np.exp(-np.arange(1000) / 100.0))[None].repeat(3, 0)
+    np.testing.assert_allclose(am.initial_transient(adapt), np.mean(adapt[0, :5]))
+    np.testing.assert_allclose(am.plateau(adapt), np.mean(adapt[0, -50:]))
+    np.testing.assert_allclose(am.early_change(adapt), adapt[0, 5:30].mean() - adapt[0, :5].mean())
+    np.testing.assert_allclose(am.time_constant(adapt), 100.0, rtol=1e-6)
+    second = -0.1 + 0.13 * (1 - np.exp(-np.arange(1000) / 40.0))[None].repeat(3, 0)
+    dtau, dtrans = am.savings(adapt, second)
+    np.testing.assert_allclose(dtau, 60.0, rtol=1e-5)
+    np.testing.assert_allclose(dtrans, am.initial_transient(adapt) - am.initial_transient(second))
+    f = 0.9 + 0.1 * (1 - np.exp(-np.arange(100) / 2.0)) + 0.02 * (1 - np.exp(-np.arange(100) / 40))
+    fast, slow = am.frequency_change(f[None])
+    assert fast[0] > 0.09 and 0.005 < slow[0] < 0.02
+
+
+def test_phase_matrix():
+    df = pd.DataFrame({"participant": np.repeat([0, 1], 4), "stride": np.tile(np.arange(4), 2),
+                       "phase": np.tile(["a", "a", "b", "b"], 2), "x": np.arange(8.0)})
+    m, s = am.phase_matrix(df, "b", "x")
+    np.testing.assert_array_equal(m, [[2, 3], [6, 7]])
+    np.testing.assert_array_equal(s, [2, 3])
+    with pytest.raises(ValueError, match="phase"):
+        am.phase_matrix(df, "c", "x")

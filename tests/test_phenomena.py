@@ -1,0 +1,99 @@
+"""What the paper's figures claim about single runs, on small populations at the
+release's settings (slow: full protocols; run by CI)."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from analysis import measures as am
+from locad_jax import experiments as ex
+from locad_jax import runner
+from locad_jax.table import population_table
+
+pytestmark = pytest.mark.slow
+P = 4
+
+
+@functools.lru_cache(maxsize=None)
+def table(name, participants=P):
+    e = ex.get(name)
+    r = runner.run(e, participants, seed=0)
+    assert not r.fallen.any(), name
+    return population_table(r.records, r.strides, e.protocol, e.protocol.leg_length)
+
+
+def phase(name, label, col="step_length_asymmetry"):
+    return am.phase_matrix(table(name), label, col)[0]
+
+
+def test_classic_split_belt():
+    base = phase("classic-split-belt", "baseline")
+    adapt = phase("classic-split-belt", "adaptation")
+    post = phase("classic-split-belt", "post-adaptation")
+    first = am.initial_transient(adapt)
+    assert np.all((first < -0.12) & (first > -0.2))              # about -0.15 right after the split
+    assert np.all(am.plateau(adapt) > first + 0.15)               # rises during adaptation
+    assert np.all(am.plateau(adapt) > 0.0)                        # ends slightly positive
+    assert np.all(am.after_effect(post, base) > 0.1)              # positive after-effect
+    tau_adapt = am.time_constant(adapt, skip=10)
+    tau_post = am.time_constant(post, skip=10)
+    assert np.all(tau_post < tau_adapt)                           # de-adaptation is faster
+    e_base = phase("classic-split-belt", "baseline", "energy_rate")
+    e_adapt = phase("classic-split-belt", "adaptation", "energy_rate")
+    assert np.all(am.initial_transient(e_adapt) > 2 * am.plateau(e_base))   # energy up at the split
+    assert np.all(am.plateau(e_adapt) < 0.7 * e_adapt[:, :50].max(axis=1))  # then down
+
+
+def test_pure_symmetry_converges_to_zero():
+    adapt = phase("classic-split-belt-pure-symmetry", "adaptation")
+    assert np.all(am.initial_transient(adapt) < -0.12)
+    assert np.all(np.abs(am.plateau(adapt)) < 0.005)
+
+
+def test_no_learning_no_slow_change():
+    adapt = phase("no-learning-no-memory", "adaptation")
+    post = phase("no-learning-no-memory", "post-adaptation")
+    # After the controller's fast transient (first 20 strides) nothing changes slowly.
+    assert np.all(np.abs(am.plateau(adapt) - adapt[:, 20:40].mean(axis=1)) < 0.003)
+    assert np.all(np.abs(am.initial_transient(post)) < 0.01)      # no after-effect
+
+
+@pytest.mark.parametrize("name", ["tied-speed-changes", "tied-speed-changes-no-learning"])
+def test_tied_speed_changes_fast_frequency_change(name):
+    df = table(name)
+    base = am.phase_matrix(df, "baseline", "stride_frequency_hz")[0]
+    f0 = am.plateau(base, 20)
+    for label, sign in [("speed 1", -1), ("speed 3", +1), ("speed 5", +1), ("speed 7", -1)]:
+        f = am.phase_matrix(df, label, "stride_frequency_hz")[0]
+        # Within a few strides the frequency has made most of its change (the controller).
+        fast = f[:, 3:8].mean(axis=1) - f0
+        total = am.plateau(f, 20) - f0
+        assert np.all(sign * fast > 0.03), label
+        assert np.all(np.abs(fast) > 0.8 * np.abs(total)), label
+
+
+def test_exoskeleton_assistance_versus_resistance():
+    out = {}
+    for name in ("exo-positive", "exo-negative"):
+        m = table(name).groupby("stride")[["time_s", "stride_frequency_hz", "energy_rate"]].median()
+        pre = m[(m.time_s > 40) & (m.time_s < 50)].mean()
+        on = m[(m.time_s > 51) & (m.time_s < 56)].mean()
+        end = m.iloc[-20:].mean()
+        out[name] = pre, on, end
+    (pp, po, pe), (np_, no, ne) = out["exo-positive"], out["exo-negative"]
+    # Opposite changes of stride frequency once adapted.
+    assert pe.stride_frequency_hz < pp.stride_frequency_hz - 0.01
+    assert ne.stride_frequency_hz > np_.stride_frequency_hz + 0.01
+    # Assistance lowers energy below baseline and resistance raises it. (Over the
+    # release's 150 strides the learner barely moves energy after the switch-on's
+    # fast transient; see the issue notes.)
+    assert pe.energy_rate < 0.9 * pp.energy_rate
+    assert ne.energy_rate > 1.2 * np_.energy_rate
+
+
+def test_larger_split_larger_transient_more_positive_asymmetry():
+    large = phase("leech-large", "adaptation 1")
+    small = phase("leech-small", "adaptation 1")
+    assert np.all(am.initial_transient(large) < am.initial_transient(small) - 0.05)
+    assert np.all(am.plateau(large) > am.plateau(small) + 0.01)

@@ -3,6 +3,7 @@
     locad experiments
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--set NAME=VALUE ...] [--out DIR]
+    locad report [--participants N] [--seed S] [--out DIR]
 
 The command is thin: parse, build the experiment, call :mod:`runner`, write
 the table, run record and figure atomically.
@@ -88,6 +89,20 @@ def cmd_run(args):
     print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")
 
 
+def cmd_report(args):
+    from analysis.report import run_report
+
+    out = args.out or os.path.join("runs", "report-" + datetime.datetime.now().strftime(
+        "%Y%m%d-%H%M%S"))
+    table = run_report(out, args.participants, args.seed, progress=not args.quiet)
+    for _, r in table.iterrows():
+        flag = "agrees" if r.agrees else "DIFFERS"
+        print(f"{r.comparison[:64]:64s} p={r.p_value:<9.3g} paper: {r.paper_direction:26s} "
+              f"found: {r.found_direction:26s} {flag}")
+    print(f"{int(table.agrees.sum())}/{len(table)} directions agree with the paper")
+    print(f"wrote {out}/report.md, table_s1.csv, comparisons.png")
+
+
 def cmd_experiments(args):
     for e in experiments.REGISTRY.values():
         print(f"{e.name:32s} {e.figure:20s} {e.description}  [{e.alias}]")
@@ -108,6 +123,12 @@ def main(argv=None):
     r.add_argument("--out", default=None, help="default: runs/<experiment>-<timestamp>")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(fn=cmd_run)
+    rp = sub.add_parser("report", help="Supplementary Table 1: group comparisons")
+    rp.add_argument("--participants", type=int, default=16, help="per group")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--out", default=None, help="default: runs/report-<timestamp>")
+    rp.add_argument("--quiet", action="store_true")
+    rp.set_defaults(fn=cmd_report)
     args = ap.parse_args(argv)
     try:
         args.fn(args)

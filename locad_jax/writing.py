@@ -35,3 +35,16 @@ def write_json(obj, path):
 def save_figure(fig, path):
     """Save a matplotlib figure atomically (PNG)."""
     _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+
+
+def write_csv(df, path):
+    """Write a DataFrame to CSV atomically."""
+    _atomic(path, lambda tmp: df.to_csv(tmp, index=False))
+
+
+def write_text(text: str, path):
+    """Write text atomically."""
+    def w(tmp):
+        with open(tmp, "w") as f:
+            f.write(text)
+    _atomic(path, w)

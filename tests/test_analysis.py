@@ -65,3 +65,25 @@ def test_phase_matrix():
     np.testing.assert_array_equal(s, [2, 3])
     with pytest.raises(ValueError, match="phase"):
         am.phase_matrix(df, "c", "x")
+
+
+def test_stats_against_scipy():
+    from scipy import stats as ss
+
+    from analysis import stats
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(1.0, 1.0, 12), rng.normal(0.2, 1.5, 14)
+    c = stats.compare(a, b, paired=False, alternative="greater")
+    ref = ss.ttest_ind(a, b, alternative="greater")
+    assert c.statistic == pytest.approx(ref.statistic) and c.p_value == pytest.approx(ref.pvalue)
+    assert c.df == 24 and c.test == "unpaired t-test, one-tailed"
+    pooled = np.sqrt((11 * a.var(ddof=1) + 13 * b.var(ddof=1)) / 24)
+    assert c.effect_size == pytest.approx((a.mean() - b.mean()) / pooled)
+    assert c.ci_low < a.mean() - b.mean() < c.ci_high
+    x, y = rng.normal(0, 1, 10), rng.normal(0, 1, 10)
+    d = stats.compare(x, x + 0.5 + 0.1 * y, paired=True)
+    ref = ss.ttest_rel(x, x + 0.5 + 0.1 * y)
+    assert d.p_value == pytest.approx(ref.pvalue) and d.df == 9
+    assert stats.direction(d) == "a < b"
+    assert stats.direction(stats.compare(x, y, paired=False)) == "no significant difference"

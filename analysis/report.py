@@ -1,0 +1,219 @@
+"""The paper's Supplementary Table 1 as a report: group comparisons of simulated participants.
+
+Each comparison names two groups (an experiment and a phase), a
+per-participant measure, the test (paired or unpaired, one- or two-tailed)
+and the direction the paper reports. :func:`run_report` simulates every
+experiment needed once, computes the measures, runs the tests and writes
+``table_s1.csv``, ``report.md`` and box plots.
+"""
+
+import os
+import time
+from typing import Callable, NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from locad_jax import experiments as ex
+from locad_jax import runner, writing
+from locad_jax.table import population_table
+
+from . import measures as am
+from .stats import compare, direction
+
+SLA = "step_length_asymmetry"
+
+
+class Measure(NamedTuple):
+    """A per-participant measure of one experiment's table."""
+
+    experiment: str
+    label: str
+    fn: Callable   # table -> (P,) values
+
+
+def transient(exp, phase, label=None):
+    return Measure(exp, label or f"|initial SLA| in {phase}",
+                   lambda df: np.abs(am.initial_transient(am.phase_matrix(df, phase, SLA)[0])))
+
+
+def early(exp, phase):
+    return Measure(exp, f"early change of SLA in {phase}",
+                   lambda df: am.early_change(am.phase_matrix(df, phase, SLA)[0]))
+
+
+def tau(exp, phase, skip=5):
+    return Measure(exp, f"time constant (strides) in {phase}",
+                   lambda df: am.time_constant(am.phase_matrix(df, phase, SLA)[0], skip=skip))
+
+
+def plateau(exp, phase):
+    return Measure(exp, f"final SLA in {phase}",
+                   lambda df: am.plateau(am.phase_matrix(df, phase, SLA)[0]))
+
+
+def after_effect(exp, post="post-adaptation", base="baseline"):
+    return Measure(exp, "after-effect (SLA, first 8 strides tied)",
+                   lambda df: am.after_effect(am.phase_matrix(df, post, SLA)[0],
+                                              am.phase_matrix(df, base, SLA)[0]))
+
+
+def savings_tau(exp, first, second, skip=5):
+    return Measure(exp, f"savings: tau({first}) - tau({second})",
+                   lambda df: am.savings(am.phase_matrix(df, first, SLA)[0],
+                                         am.phase_matrix(df, second, SLA)[0], skip=skip)[0])
+
+
+class Row(NamedTuple):
+    """One comparison of Supplementary Table 1 (a versus b)."""
+
+    comparison: str
+    figure: str
+    a: Measure
+    b: Measure
+    paired: bool
+    alternative: str
+    paper_direction: str   # "a < b", "a > b" or "no significant difference"
+
+
+ROWS = [
+    Row("savings: re-adaptation faster", "Fig. 5", tau("savings", "adaptation 2"),
+        tau("savings", "adaptation 1"), True, "less", "a < b"),
+    Row("savings: smaller initial transient", "Fig. 5", transient("savings", "adaptation 2"),
+        transient("savings", "adaptation 1"), True, "less", "a < b"),
+    Row("interference with washout: initial response of final A", "Fig. 6a",
+        transient("interference-tatbta", "A3"), transient("interference-tatata", "A3"),
+        False, "two-sided", "no significant difference"),
+    Row("interference with washout: early change of final A", "Fig. 6a",
+        early("interference-tatbta", "A3"), early("interference-tatata", "A3"),
+        False, "two-sided", "no significant difference"),
+    Row("counter-perturbation: larger initial asymmetry of A after B", "Fig. 6b",
+        transient("counter-perturbation-tba", "A"), transient("counter-perturbation-ta", "A"),
+        False, "greater", "a > b"),
+    Row("counter-perturbation: time constant of A", "Fig. 6b",
+        tau("counter-perturbation-tba", "A"), tau("counter-perturbation-ta", "A"),
+        False, "two-sided", "no significant difference"),
+    Row("belt noise: smaller after-effect after noisy adaptation", "Fig. 7a",
+        after_effect("abrupt-noisy"), after_effect("abrupt-no-noise"), False, "less", "a < b"),
+    Row("gradual noisy vs gradual: larger after-effect", "Fig. 7b",
+        after_effect("gelsy-gradual-noisy"), after_effect("gelsy-gradual"), False, "greater",
+        "a > b"),
+    Row("abrupt vs gradual (no noise): larger after-effect", "Fig. 7b",
+        after_effect("gelsy-abrupt"), after_effect("gelsy-gradual"), False, "greater", "a > b"),
+    Row("generalization: B adapts faster after A than alone", "Supp. Fig. 6a",
+        tau("generalization-awb", "B"), tau("generalization-b", "B"), False, "less", "a < b"),
+    Row("generalization: B after A faster than B after B", "Supp. Fig. 6a",
+        tau("generalization-awb", "B"), tau("generalization-bwb", "B2"), False, "less", "a < b"),
+    Row("perturbation size: larger initial transient for the larger split", "Supp. Fig. 6b",
+        transient("leech-large", "adaptation 1"), transient("leech-small", "adaptation 1"),
+        False, "greater", "a > b"),
+    Row("perturbation size: more positive final asymmetry for the larger split", "Supp. Fig. 6b",
+        plateau("leech-large", "adaptation 1"), plateau("leech-small", "adaptation 1"),
+        False, "greater", "a > b"),
+    Row("perturbation duration: smaller savings after a shorter exposure", "Supp. Fig. 5",
+        savings_tau("roemmich-short-abrupt", "adaptation", "readaptation"),
+        savings_tau("roemmich-abrupt", "adaptation", "readaptation"), False, "less", "a < b"),
+]
+
+COLUMNS = ["comparison", "figure", "measure", "group_a", "group_b", "n_a", "n_b", "mean_a",
+           "mean_b", "test", "statistic", "df", "p_value", "effect_size", "ci_low", "ci_high",
+           "paper_direction", "found_direction", "agrees"]
+
+
+def simulate_groups(names, participants: int, seed: int, progress: bool = False) -> dict:
+    """Per-stride tables of each experiment in ``names`` (``participants`` each)."""
+    out = {}
+    for name in names:
+        e = ex.get(name)
+        r = runner.run(e, participants, seed, progress=progress)
+        out[name] = population_table(r.records, r.strides, e.protocol, e.protocol.leg_length)
+    return out
+
+
+def table_s1(tables: dict, rows=ROWS) -> pd.DataFrame:
+    """The comparisons on simulated tables: one row per comparison (COLUMNS)."""
+    recs, values = [], {}
+    for row in rows:
+        a, b = row.a.fn(tables[row.a.experiment]), row.b.fn(tables[row.b.experiment])
+        c = compare(a, b, row.paired, row.alternative)
+        found = direction(c)
+        values[row.comparison] = (a, b)
+        recs.append({
+            "comparison": row.comparison, "figure": row.figure, "measure": row.a.label,
+            "group_a": f"{row.a.experiment}", "group_b": f"{row.b.experiment}"
+            + ("" if row.a.label == row.b.label else f" ({row.b.label})"),
+            "n_a": int(np.isfinite(a).sum()), "n_b": int(np.isfinite(b).sum()),
+            "mean_a": c.mean_a, "mean_b": c.mean_b, "test": c.test, "statistic": c.statistic,
+            "df": c.df, "p_value": c.p_value, "effect_size": c.effect_size,
+            "ci_low": c.ci_low, "ci_high": c.ci_high, "paper_direction": row.paper_direction,
+            "found_direction": found, "agrees": found == row.paper_direction,
+        })
+    return pd.DataFrame(recs, columns=COLUMNS), values
+
+
+def box_plots(values: dict, table: pd.DataFrame, path: str):
+    """One panel per comparison: the two groups' values, boxes and points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(values)
+    cols = 4
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
+    for ax, (name, (a, b)), (_, r) in zip(axes.flat, values.items(), table.iterrows()):
+        data = [np.asarray(a)[np.isfinite(a)], np.asarray(b)[np.isfinite(b)]]
+        ax.boxplot(data, widths=0.5)
+        for j, d in enumerate(data):
+            ax.plot(np.full(len(d), j + 1) + np.linspace(-0.08, 0.08, len(d)), d, "o",
+                    color="C3", alpha=0.5, ms=3)
+        ax.set_xticks([1, 2], ["a: " + r.group_a[:22], "b: " + r.group_b.split(" (")[0][:22]],
+                      fontsize=7)
+        ax.set_title(f"{name[:48]}\n{r.test}, p={r.p_value:.3g}", fontsize=7)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
+    writing.save_figure(fig, path)
+    plt.close(fig)
+
+
+def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float) -> str:
+    lines = [
+        "# Supplementary Table 1, simulated", "",
+        f"{participants} simulated participants per group, seed {seed}, release settings "
+        f"(per-participant learning-rate spread of 25% in the interference groups); "
+        f"simulated in {wall:.0f} s. Step length asymmetry (SLA) is eq. 9, relative to the "
+        "fast belt. a and b are the two groups; a test's direction is about a - b.", "",
+        f"Directions agreeing with the paper: {int(table.agrees.sum())} of {len(table)}.", "",
+        "| comparison | figure | measure | test | t (df) | p | d | 95% CI of a - b | paper | found |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for _, r in table.iterrows():
+        mark = "" if r.agrees else " **(differs)**"
+        lines.append(
+            f"| {r.comparison} | {r.figure} | {r.measure} | {r.test} | {r.statistic:.2f} "
+            f"({r.df:.0f}) | {r.p_value:.3g} | {r.effect_size:.2f} | "
+            f"[{r.ci_low:.3g}, {r.ci_high:.3g}] | {r.paper_direction} | {r.found_direction}{mark} |")
+    lines += ["", "Groups: " + "; ".join(f"{r.comparison}: a = {r.group_a}, b = {r.group_b}"
+                                         for _, r in table.iterrows()), "",
+              "![comparisons](comparisons.png)", ""]
+    return "\n".join(lines)
+
+
+def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool = False,
+               rows=ROWS) -> pd.DataFrame:
+    """Simulate the groups and write ``table_s1.csv``, ``report.md``, ``comparisons.png``."""
+    if participants < 3:
+        raise ValueError(f"participants={participants}: a t-test needs at least 3 per group")
+    names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
+    t0 = time.perf_counter()
+    tables = simulate_groups(names, participants, seed, progress)
+    wall = time.perf_counter() - t0
+    table, values = table_s1(tables, rows)
+    os.makedirs(out, exist_ok=True)
+    writing.write_csv(table, os.path.join(out, "table_s1.csv"))
+    box_plots(values, table, os.path.join(out, "comparisons.png"))
+    writing.write_text(markdown(table, participants, seed, wall), os.path.join(out, "report.md"))
+    return table

@@ -3,6 +3,7 @@
     locad experiments
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--set NAME=VALUE ...] [--out DIR]
+    locad sweep SPEC.toml [--out DIR]
     locad report [--participants N] [--seed S] [--out DIR]
 
 The command is thin: parse, build the experiment, call :mod:`runner`, write
@@ -103,6 +104,24 @@ def cmd_report(args):
     print(f"wrote {out}/report.md, table_s1.csv, comparisons.png")
 
 
+def cmd_sweep(args):
+    from analysis import sensitivity
+
+    from . import sweep
+
+    spec = sweep.load_spec(args.spec)
+    name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0]
+    out = args.out or os.path.join("runs", f"sweep-{name}")
+    sweep.run_sweep(args.spec, out, progress=not args.quiet, chunk_rows=args.chunk_rows)
+    df = sweep.load(out)
+    figs = sensitivity.figures(df, out)
+    falls = df.groupby(["point", "participant"]).fallen.any()
+    print(f"sweep {name}: {len(spec['points'])} points x {spec['participants']} participants, "
+          f"falls: {int(falls.sum())}")
+    print(f"wrote {out}/strides/ (Parquet dataset), manifest.json, "
+          + ", ".join(os.path.basename(f) for f in figs))
+
+
 def cmd_experiments(args):
     for e in experiments.REGISTRY.values():
         print(f"{e.name:32s} {e.figure:20s} {e.description}  [{e.alias}]")
@@ -123,6 +142,13 @@ def main(argv=None):
     r.add_argument("--out", default=None, help="default: runs/<experiment>-<timestamp>")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(fn=cmd_run)
+    sw = sub.add_parser("sweep", help="run (or resume) a parameter sweep from a TOML spec")
+    sw.add_argument("spec")
+    sw.add_argument("--out", default=None, help="default: runs/sweep-<name>")
+    sw.add_argument("--chunk-rows", type=int, default=None,
+                    help="rows (point x participant) per chunk; default from the memory budget")
+    sw.add_argument("--quiet", action="store_true")
+    sw.set_defaults(fn=cmd_sweep)
     rp = sub.add_parser("report", help="Supplementary Table 1: group comparisons")
     rp.add_argument("--participants", type=int, default=16, help="per group")
     rp.add_argument("--seed", type=int, default=0)

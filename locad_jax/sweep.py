@@ -1,0 +1,212 @@
+"""Parameter sweeps: a grid (or list of points) of traced parameters as vmapped chunks.
+
+A sweep spec (TOML; shipped ones are in ``sweeps/``)::
+
+    experiment = "classic-split-belt"
+    participants = 8          # per grid point
+    seed = 0
+    strides = 3950            # optional (default: the experiment's)
+    record_every = 5          # optional: keep every k-th stride in the table
+    memory_budget_mb = 1500   # optional: sizes the chunks of rows
+    [grid]                    # the product of these lists ...
+    learning_rate = [4e-5, 1.2e-4, 2.4e-4]
+    # ... or a list of points:  [[point]]  learning_rate = 1e-4  memory_rate = 0.02
+
+Every (point, participant) pair is one row of a population; rows run in
+chunks sized to the memory budget. A chunk is a self-contained unit of work
+(rows, their keys and parameters are known from the spec alone), written as
+``strides/part-NNNNN.parquet`` atomically, so an interrupted sweep resumes
+where it stopped and a distributed executor could schedule chunks anywhere.
+Participant j uses the same key at every grid point (common random numbers),
+so the same seed gives the same numbers at any chunk size.
+"""
+
+import hashlib
+import itertools
+import json
+import os
+import time
+
+try:
+    import tomllib
+except ModuleNotFoundError:   # Python < 3.11
+    import tomli as tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from . import __version__, experiments, protocols, runner, writing
+from .params import PARAM_RANGES, flat_params
+from .schedule import BeltSchedule
+from .simulate import participant_keys
+from .table import TABLE_RECORDS, population_table
+
+#: Sweepable names: every traced parameter, plus the belt-noise size (m/s).
+SWEEPABLE = tuple(PARAM_RANGES) + ("belt_noise_sd",)
+SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
+             "memory_budget_mb", "grid", "point", "name", "description"}
+
+
+def load_spec(path) -> dict:
+    """Read and validate a sweep spec; returns it with ``points`` (list of dicts)."""
+    with open(path, "rb") as f:
+        spec = tomllib.load(f)
+    unknown = set(spec) - SPEC_KEYS
+    if unknown:
+        raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(SPEC_KEYS)}")
+    if "experiment" not in spec:
+        raise ValueError(f"{path}: missing 'experiment'")
+    experiments.get(spec["experiment"])
+    if ("grid" in spec) == ("point" in spec):
+        raise ValueError(f"{path}: give exactly one of [grid] or [[point]]")
+    if "grid" in spec:
+        names = list(spec["grid"])
+        lists = [spec["grid"][k] if isinstance(spec["grid"][k], list) else [spec["grid"][k]]
+                 for k in names]
+        points = [dict(zip(names, combo)) for combo in itertools.product(*lists)]
+    else:
+        points = [dict(p) for p in spec["point"]]
+    if not points:
+        raise ValueError(f"{path}: the sweep has no points")
+    for p in points:
+        for k, v in p.items():
+            if k not in SWEEPABLE:
+                raise ValueError(f"{path}: unknown sweep parameter {k!r}; "
+                                 f"known: {', '.join(SWEEPABLE)}")
+            if not isinstance(v, (int, float)) or isinstance(v, bool):
+                raise ValueError(f"{path}: sweep parameter {k}={v!r} is not a number")
+    n = int(spec.get("participants", 8))
+    if n < 1:
+        raise ValueError(f"{path}: participants={n} must be >= 1")
+    spec = dict(spec, points=points, participants=n, seed=int(spec.get("seed", 0)),
+                record_every=int(spec.get("record_every", 1)),
+                memory_budget_mb=float(spec.get("memory_budget_mb", 1500)))
+    if spec["record_every"] < 1:
+        raise ValueError(f"{path}: record_every must be >= 1")
+    return spec
+
+
+def _fingerprint(spec) -> str:
+    keep = {k: v for k, v in spec.items() if k not in ("memory_budget_mb", "name", "description")}
+    return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def rows_per_chunk(n_records: int, budget_mb: float) -> int:
+    """Rows that fit a memory budget: ~60 floats per recorded stride plus work space."""
+    per_row = (n_records * 60 + 4000) * 8 * 3
+    return int(max(1, min(4096, budget_mb * 2**20 // per_row)))
+
+
+def _point_params(exp, keys, point):
+    """Parameters (with the experiment's per-participant draws) and schedule of one point."""
+    plain = {k: v for k, v in point.items() if k != "belt_noise_sd"}
+    params, schedule = exp.population(keys, **plain)
+    if "belt_noise_sd" in point:
+        if exp.protocol.noise is None:
+            raise ValueError(f"belt_noise_sd: experiment {exp.name!r} has no belt noise")
+        proto = exp.protocol._replace(noise=exp.protocol.noise._replace(
+            sd_mps=float(point["belt_noise_sd"])))
+        belt_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1_000_002))(keys)
+        schedule = protocols.schedules(proto, belt_keys)
+    return params, schedule
+
+
+def _batch(exp, rows, keys_all, points):
+    """Stack the rows' parameters and schedules into one population (rows in order)."""
+    groups = {}
+    for g, j in rows:
+        groups.setdefault(g, []).append(j)
+    parts = []
+    for g, js in groups.items():
+        keys = keys_all[jnp.asarray(js)]
+        params, sched = _point_params(exp, keys, points[g])
+        params = jax.tree_util.tree_map(
+            lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), (len(js),)), params)
+        parts.append((keys, params, sched))
+    keys = jnp.concatenate([k for k, _, _ in parts])
+    params = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *[p for _, p, _ in parts])
+    scheds = [s for _, _, s in parts]
+    if scheds[0].t.ndim == 1:
+        schedule = scheds[0]
+    else:
+        schedule = BeltSchedule(jnp.concatenate([s.t for s in scheds]),
+                                jnp.concatenate([s.v for s in scheds]))
+    return keys, params, schedule
+
+
+def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None = None):
+    """Run (or resume) a sweep; returns the path of its Parquet dataset.
+
+    Args:
+      spec_path: TOML sweep spec.
+      out: output folder (``manifest.json``, ``strides/part-*.parquet``).
+      progress: progress bar over chunks.
+      chunk_rows: rows per chunk (default: from the memory budget).
+    """
+    spec = load_spec(spec_path)
+    exp = experiments.get(spec["experiment"])
+    n_strides = int(spec.get("strides", exp.n_strides))
+    P, points = spec["participants"], spec["points"]
+    rows = [(g, j) for g in range(len(points)) for j in range(P)]
+    n_rec = -(-n_strides // spec["record_every"])
+    size = chunk_rows or rows_per_chunk(n_rec, spec["memory_budget_mb"])
+    chunks = [rows[i:i + size] for i in range(0, len(rows), size)]
+    fp = _fingerprint(spec)
+    os.makedirs(os.path.join(out, "strides"), exist_ok=True)
+    man_path = os.path.join(out, "manifest.json")
+    manifest = {"fingerprint": fp, "chunks": {}}
+    if os.path.exists(man_path):
+        with open(man_path) as f:
+            old = json.load(f)
+        if old.get("fingerprint") != fp:
+            raise ValueError(f"{out}: holds a different sweep (spec changed); use a new --out")
+        manifest = old
+    if manifest.get("chunk_rows") not in (None, size):
+        size = manifest["chunk_rows"]   # resume with the chunking already on disk
+        chunks = [rows[i:i + size] for i in range(0, len(rows), size)]
+    manifest.update({
+        "spec": {k: v for k, v in spec.items() if k != "points"}, "points": points,
+        "experiment": exp.name, "participants": P, "strides": n_strides, "chunk_rows": size,
+        "n_chunks": len(chunks), "version": __version__, "fingerprint": fp,
+        "columns_grid": sorted({k for p in points for k in p}),
+    })
+    keys_all = participant_keys(spec["seed"], P)
+    from tqdm import tqdm
+
+    for c, chunk in enumerate(tqdm(chunks, unit="chunk", disable=not progress)):
+        part = os.path.join(out, "strides", f"part-{c:05d}.parquet")
+        if str(c) in manifest["chunks"] and os.path.exists(part):
+            continue
+        t0 = time.perf_counter()
+        keys, params, schedule = _batch(exp, chunk, keys_all, points)
+        res = runner.run_population(keys, params, schedule, n_strides, TABLE_RECORDS,
+                                    spec["record_every"])
+        df = population_table(res.records, res.strides, exp.protocol, exp.protocol.leg_length)
+        row_idx = df["participant"].to_numpy()
+        df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
+        df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
+        for name in manifest["columns_grid"]:
+            vals = np.asarray([points[g].get(name, _default(exp, name)) for g, _ in chunk], float)
+            df.insert(1, name, vals[row_idx])
+        writing.write_parquet(df, part)
+        manifest["chunks"][str(c)] = {"rows": len(chunk), "wall_s": time.perf_counter() - t0,
+                                      "falls": int(res.fallen.sum())}
+        writing.write_json(manifest, man_path)
+    writing.write_json(manifest, man_path)
+    return os.path.join(out, "strides")
+
+
+def _default(exp, name):
+    if name == "belt_noise_sd":
+        return exp.protocol.noise.sd_mps if exp.protocol.noise else float("nan")
+    return float(np.asarray(flat_params(exp.params())[name]))
+
+
+def load(out: str) -> pd.DataFrame:
+    """The sweep's per-stride dataset as one DataFrame."""
+    return pd.read_parquet(os.path.join(out, "strides"))
+
+
+__all__ = ["SWEEPABLE", "load", "load_spec", "run_sweep", "rows_per_chunk"]

@@ -1,0 +1,87 @@
+import json
+
+import pandas as pd
+import pytest
+
+from locad_jax import runner, sweep
+
+SPEC = """
+experiment = "tied-speed-changes"
+participants = 3
+seed = 2
+strides = 40
+[grid]
+learning_rate = [0.0, 2.4e-4]
+"""
+
+
+@pytest.fixture
+def spec(tmp_path):
+    p = tmp_path / "spec.toml"
+    p.write_text(SPEC)
+    return p
+
+
+def _sorted(df):
+    return df.sort_values(["point", "participant", "stride"]).reset_index(drop=True)
+
+
+def test_chunk_size_does_not_change_numbers_and_resume_loses_nothing(spec, tmp_path, monkeypatch):
+    a = _sorted(sweep.load(sweep.run_sweep(spec, tmp_path / "a", False, chunk_rows=6) and
+                           tmp_path / "a"))
+    b = _sorted(sweep.load(sweep.run_sweep(spec, tmp_path / "b", False, chunk_rows=4) and
+                           tmp_path / "b"))
+    assert len(a) == 2 * 3 * 40
+    assert set(a.columns) >= {"point", "learning_rate", "participant", "stride", "cost"}
+    pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-12)
+    # Interrupt after the first chunk, then resume.
+    real = runner.run_population
+    calls = {"n": 0}
+
+    def flaky(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(runner, "run_population", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(spec, tmp_path / "c", False, chunk_rows=2)
+    man = json.loads((tmp_path / "c" / "manifest.json").read_text())
+    assert list(man["chunks"]) == ["0"]
+    assert len(list((tmp_path / "c" / "strides").glob("part-*.parquet"))) == 1
+    assert not list((tmp_path / "c" / "strides").glob(".tmp*"))
+    monkeypatch.setattr(runner, "run_population", real)
+    sweep.run_sweep(spec, tmp_path / "c", False, chunk_rows=2)
+    c = _sorted(sweep.load(tmp_path / "c"))
+    pd.testing.assert_frame_equal(a, c, check_exact=False, rtol=1e-12)
+    # Participant j shares its noise across points: before the learner's first fit
+    # (stride 30) the two learning rates give identical strides, then they differ.
+    early, late = a[a.stride < 30], a[a.stride > 31]
+    pd.testing.assert_series_equal(early[early.point == 0].cost.reset_index(drop=True),
+                                   early[early.point == 1].cost.reset_index(drop=True))
+    assert (late[late.point == 0].cost.to_numpy() != late[late.point == 1].cost.to_numpy()).all()
+
+
+def test_bad_specs_rejected(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('experiment = "classic-split-belt"\n[grid]\nlearnin_rate = [1]\n')
+    with pytest.raises(ValueError, match="learnin_rate"):
+        sweep.load_spec(p)
+    p.write_text('experiment = "nope"\n[grid]\nlearning_rate = [1]\n')
+    with pytest.raises(ValueError, match="nope"):
+        sweep.load_spec(p)
+    p.write_text('experiment = "classic-split-belt"\n')
+    with pytest.raises(ValueError, match="grid"):
+        sweep.load_spec(p)
+
+
+def test_shipped_sweeps_are_valid():
+    import glob
+    import os
+
+    files = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "sweeps", "*.toml")))
+    assert len(files) >= 4
+    for f in files:
+        spec = sweep.load_spec(f)
+        assert spec["points"]

@@ -23,7 +23,9 @@ from .fits import fit_exponential
 
 
 def phase_matrix(df: pd.DataFrame, phase: str, column: str):
-    """(P, n) values of ``column`` during ``phase`` (strides in order) and the strides (n,).
+    """(P, n) values of ``column`` during ``phase``, each row from that participant's
+    own first stride of the phase (participants reach a phase at different strides),
+    padded with NaN on the right; and the number of strides per participant (P,).
 
     A phase label that occurs in two stretches must be told apart by the
     caller (protocols label each stretch differently).
@@ -31,8 +33,23 @@ def phase_matrix(df: pd.DataFrame, phase: str, column: str):
     sub = df[df["phase"] == phase]
     if sub.empty:
         raise ValueError(f"no strides in phase {phase!r}; phases: {sorted(df['phase'].unique())}")
-    wide = sub.pivot(index="participant", columns="stride", values=column)
-    return wide.to_numpy(), wide.columns.to_numpy()
+    sub = sub.sort_values(["participant", "stride"])
+    groups = [g[column].to_numpy(np.float64) for _, g in sub.groupby("participant", sort=True)]
+    n = np.asarray([len(g) for g in groups])
+    out = np.full((len(groups), n.max()), np.nan)
+    for i, g in enumerate(groups):
+        out[i, :len(g)] = g
+    return out, n
+
+
+def _last(y, n):
+    """Last ``n`` finite values of each row (NaN-padded rows)."""
+    y = np.asarray(y, np.float64)
+    out = np.full((y.shape[0], n), np.nan)
+    for i, row in enumerate(y):
+        r = row[np.isfinite(row)][-n:]
+        out[i, n - len(r):] = r
+    return out
 
 
 def initial_transient(y, n: int = 5):
@@ -47,8 +64,8 @@ def early_change(y, n: int = 5, m: int = 25):
 
 
 def plateau(y, n: int = 50):
-    """Mean of the last ``n`` strides (P,)."""
-    return np.nanmean(np.asarray(y)[:, -n:], axis=1)
+    """Mean of the last ``n`` (finite) strides of each row (P,)."""
+    return np.nanmean(_last(y, n), axis=1)
 
 
 def after_effect(post, baseline, n: int = 8, n_base: int = 50):
@@ -56,10 +73,16 @@ def after_effect(post, baseline, n: int = 8, n_base: int = 50):
     return np.nanmean(np.asarray(post)[:, :n], axis=1) - plateau(baseline, n_base)
 
 
-def time_constant(y, skip: int = 0):
-    """Time constant (strides) of a single-exponential fit to each row, after ``skip`` strides."""
+def time_constant(y, skip: int = 0, max_ratio: float = 10.0):
+    """Time constant (strides) of a single-exponential fit to each row, after ``skip`` strides.
+
+    A time constant above ``max_ratio`` times the fitted span is not
+    identifiable from the data (the curve is a straight line there): NaN.
+    """
     y = np.asarray(y)[:, skip:]
-    return fit_exponential(np.arange(y.shape[1], dtype=np.float64), y).tau
+    tau = fit_exponential(np.arange(y.shape[1], dtype=np.float64), y).tau
+    span = np.sum(np.isfinite(y), axis=1)
+    return np.where(tau <= max_ratio * span, tau, np.nan)
 
 
 def savings(first, second, skip: int = 0):
@@ -76,4 +99,4 @@ def frequency_change(freq, n_fast: int = 5, n_end: int = 20):
     """
     f = np.asarray(freq)
     early = np.nanmean(f[:, n_fast:2 * n_fast], axis=1)
-    return early - f[:, 0], np.nanmean(f[:, -n_end:], axis=1) - early
+    return early - f[:, 0], plateau(f, n_end) - early

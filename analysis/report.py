@@ -120,13 +120,26 @@ COLUMNS = ["comparison", "figure", "measure", "group_a", "group_b", "n_a", "n_b"
            "paper_direction", "found_direction", "agrees"]
 
 
-def simulate_groups(names, participants: int, seed: int, progress: bool = False) -> dict:
-    """Per-stride tables of each experiment in ``names`` (``participants`` each)."""
+def simulate_groups(names, participants: int, seed: int, progress: bool = False,
+                    cache: str | None = None) -> dict:
+    """Per-stride tables of each experiment in ``names`` (``participants`` each).
+
+    With ``cache`` (a folder), each group's table is kept there as Parquet and
+    reused by a later call with the same participants and seed, so an
+    interrupted report resumes.
+    """
     out = {}
     for name in names:
+        path = None if cache is None else os.path.join(
+            cache, f"{name}-p{participants}-s{seed}.parquet")
+        if path and os.path.exists(path):
+            out[name] = pd.read_parquet(path)
+            continue
         e = ex.get(name)
         r = runner.run(e, participants, seed, progress=progress)
         out[name] = population_table(r.records, r.strides, e.protocol, e.protocol.leg_length)
+        if path:
+            writing.write_parquet(out[name], path)
     return out
 
 
@@ -209,7 +222,7 @@ def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool =
         raise ValueError(f"participants={participants}: a t-test needs at least 3 per group")
     names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
     t0 = time.perf_counter()
-    tables = simulate_groups(names, participants, seed, progress)
+    tables = simulate_groups(names, participants, seed, progress, cache=os.path.join(out, "groups"))
     wall = time.perf_counter() - t0
     table, values = table_s1(tables, rows)
     os.makedirs(out, exist_ok=True)

@@ -43,6 +43,12 @@ def compare(a, b, paired: bool, alternative: str = "two-sided") -> Comparison:
         a, b = a[keep], b[keep]
     else:
         a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    tails = "two-tailed" if alternative == "two-sided" else "one-tailed"
+    if min(len(a), len(b)) < 2:
+        nan = float("nan")
+        return Comparison(f"{'paired' if paired else 'unpaired'} t-test, {tails}", nan, nan, nan,
+                          nan, nan, nan, float(np.mean(a)) if len(a) else nan,
+                          float(np.mean(b)) if len(b) else nan)
     if paired:
         res = stats.ttest_rel(a, b, alternative=alternative)
         d = a - b
@@ -59,13 +65,15 @@ def compare(a, b, paired: bool, alternative: str = "two-sided") -> Comparison:
         se = pooled * np.sqrt(1 / na + 1 / nb)
         ci = stats.t.interval(0.95, na + nb - 2, loc=diff, scale=se)
         name = "unpaired t-test"
-    tails = "two-tailed" if alternative == "two-sided" else "one-tailed"
     return Comparison(f"{name}, {tails}", float(res.statistic), float(res.df), float(res.pvalue),
                       float(effect), float(ci[0]), float(ci[1]), float(a.mean()), float(b.mean()))
 
 
 def direction(c: Comparison, alpha: float = 0.05) -> str:
-    """What was found: "a < b", "a > b" or "no significant difference" (p >= alpha)."""
+    """What was found: "a < b", "a > b", "no significant difference" (p >= alpha), or
+    "insufficient data" (fewer than 2 values in a group)."""
+    if not np.isfinite(c.p_value):
+        return "insufficient data"
     if not c.p_value < alpha:
         return "no significant difference"
     return "a < b" if c.mean_a < c.mean_b else "a > b"

@@ -8,6 +8,7 @@ throughput at the best time and the process's peak resident memory.
 ``--json`` ends the output with a JSON list.
 
     python -m locad_jax.bench [--sizes 1 64 256 1024] [--strides 3950] [--repeats 3] [--json]
+    python -m locad_jax.bench --sizes 10000 --strides 4000 --record J --every 10 --repeats 1
 """
 
 import argparse
@@ -41,10 +42,10 @@ def _peak_rss_mb() -> float:
 
 
 def run(sizes, n_strides: int, repeats: int = 3,
-        record=("J", "theta_end", "stance_time", "fallen")):
+        record=("J", "theta_end", "stance_time", "fallen"), every: int = 1):
     schedule = CLASSIC_SPLIT_BELT.schedule()
     quad = halfstep.Quadrature(segments=halfstep.segments_for(schedule, exo=False))
-    config = Config(n_strides=n_strides, quad=quad, record=record)
+    config = Config(n_strides=n_strides, quad=quad, record=record, record_every=every)
     rows = []
     for n in sizes:
         keys = participant_keys(0, n)
@@ -73,13 +74,16 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 256, 1024])
     ap.add_argument("--strides", type=int, default=3950)
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per size (best is reported)")
+    ap.add_argument("--record", nargs="+", default=["J", "theta_end", "stance_time", "fallen"],
+                    help="records kept (fewer: less memory)")
+    ap.add_argument("--every", type=int, default=1, help="keep every k-th stride")
     ap.add_argument("--json", action="store_true", help="end with a JSON list of the rows")
     args = ap.parse_args(argv)
     print(f"classic split belt, {args.strides} strides, float64, "
           f"{jax.devices()[0].device_kind} ({jax.device_count()} device)")
     print(f"{'participants':>12} {'compile s':>10} {'best s':>8} {'median s':>9} "
           f"{'part-strides/s':>15} {'peak MB':>8}")
-    rows = run(args.sizes, args.strides, args.repeats)
+    rows = run(args.sizes, args.strides, args.repeats, tuple(args.record), args.every)
     for r in rows:
         print(f"{r['participants']:>12} {r['compile_s']:>10.1f} {r['run_s']:>8.2f} "
               f"{r['run_s_median']:>9.2f} {r['participant_strides_per_s']:>15,.0f} "

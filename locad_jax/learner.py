@@ -10,8 +10,10 @@ singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
 import jax
 import jax.numpy as jnp
 
+from . import safe
 
-def least_squares(Z, Y):
+
+def least_squares(Z, Y, valid=True):
     """Least-squares coefficients of ``Y ~ Z beta + intercept``.
 
     Columns are centred (this absorbs the constant column exactly) and
@@ -23,19 +25,23 @@ def least_squares(Z, Y):
     Args:
       Z: (W, n) regressors (no constant column).
       Y: (W, m) targets.
+      valid: () bool; where False (window not yet full) the fit is replaced
+        by a harmless identity system, so that no NaN enters gradients.
 
     Returns:
       ``(beta (n, m), intercept (m,), newest residual (m,))``.
     """
     zm, ym = jnp.mean(Z, axis=0), jnp.mean(Y, axis=0)
     Zc, Yc = Z - zm, Y - ym
-    scale = jnp.sqrt(jnp.sum(Zc * Zc, axis=0))
+    scale = safe.norm(Zc, axis=0)
     scale = jnp.where(scale > 0, scale, 1.0)
     Zs = Zc / scale
     n = Z.shape[1]
     gram = Zs.T @ jnp.concatenate([Zs, Yc], axis=1)          # (n, n + m)
-    factor = jax.scipy.linalg.cho_factor(gram[:, :n])
-    beta = jax.scipy.linalg.cho_solve(factor, gram[:, n:]) / scale[:, None]
+    lhs = jnp.where(valid, gram[:, :n], jnp.eye(n))
+    rhs = jnp.where(valid, gram[:, n:], 0.0)
+    factor = jax.scipy.linalg.cho_factor(lhs)
+    beta = jax.scipy.linalg.cho_solve(factor, rhs) / scale[:, None]
     return beta, ym - zm @ beta, Yc[-1] - Zc[-1] @ beta
 
 
@@ -52,13 +58,14 @@ def asymptotic_gradient(A, B, F, G, internal_model: bool):
     return B.T @ z + G
 
 
-def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool):
+def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, valid=True):
     """Fit the internal models on a window and return the gradient.
 
     Args:
       hist_x: (W, 4) states x_i; hist_p: (W, 8) tried controllers p_try,i;
       hist_next_x: (W, 4) next states x_{i+1}; hist_J: (W,) sensed costs.
       internal_model: static switch of :func:`asymptotic_gradient`.
+      valid: () bool, whether the window is full (see :func:`least_squares`).
 
     Returns:
       ``(g (8,), newest residual of the J model)``.
@@ -66,7 +73,7 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool):
     nx = hist_x.shape[1]
     Z = jnp.concatenate([hist_x, hist_p], axis=1)
     Y = jnp.concatenate([hist_next_x, hist_J[:, None]], axis=1)
-    beta, _, res = least_squares(Z, Y)
+    beta, _, res = least_squares(Z, Y, valid)
     A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
     F, G = beta[:nx, nx], beta[nx:, nx]
     return asymptotic_gradient(A, B, F, G, internal_model), res[nx]
@@ -75,5 +82,5 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool):
 def gradient_step(g, learning_rate, radius):
     """``-alpha g``, rescaled to length ``radius`` if longer (trust region)."""
     dg = -learning_rate * g
-    norm = jnp.sqrt(jnp.sum(dg * dg))
-    return dg * jnp.where(norm > radius, radius / jnp.where(norm > 0, norm, 1.0), 1.0)
+    norm = safe.norm(dg)
+    return dg * jnp.where(norm > radius, safe.divide(radius, norm), 1.0)

@@ -12,6 +12,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from . import constants as C
+from . import safe
 
 FD_STEP = 1e-4
 
@@ -41,18 +42,14 @@ def use(M, e, c, p_good, g, p_default, J0, rate, power, last_J=None):
     """
     pm, Jm = recall(M, e, c, p_default, J0)
     d = pm - p_good
-    den = jnp.sqrt(jnp.sum(d * d)) * jnp.sqrt(jnp.sum(g * g))
+    den = safe.norm(d) * safe.norm(g)
     defined = den > 0
-    cos = jnp.where(defined, jnp.dot(d, -g) / jnp.where(defined, den, 1.0), 0.0)
+    cos = safe.divide(jnp.dot(d, -g), den)
     tuned = jnp.where(cos < 0, 0.0, rate * ((1.0 + cos) / 2.0) ** power)
     r = jnp.where(defined, tuned, rate)
     if last_J is not None:
         r = jnp.where(last_J < Jm, 0.0, r)
     return MemoryUse(dm=r * d, p_mem=pm, J_mem=Jm, cos=cos, cos_defined=defined)
-
-
-def _norm(x, axis=-1):
-    return jnp.sqrt(jnp.sum(x * x, axis=axis))
 
 
 def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool):
@@ -66,14 +63,13 @@ def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool):
     r = p_good - pm
     q = J - Jm
     if exact:
-        nr = _norm(r)
-        dM = -jnp.where(nr > 0, r / jnp.where(nr > 0, nr, 1.0), 0.0)[:, None] * dc[None, :]
+        dM = -safe.divide(r, safe.norm(r))[:, None] * dc[None, :]
         de = -jnp.sign(q) * dc
         return dM, de
     h = FD_STEP
     # Entry (j, k) of M shifts p_mem by h dc_k in component j.
     eye = jnp.eye(r.shape[0])
     shifted = r[None, None, :] - h * dc[None, :, None] * eye[:, None, :]   # (8, 2, 8)
-    dM = (_norm(shifted) - _norm(r)) / h
+    dM = (safe.norm(shifted) - safe.norm(r)) / h
     de = (jnp.abs(q - h * dc) - jnp.abs(q)) / h
     return dM, de

@@ -10,6 +10,7 @@ import dataclasses
 import math
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -104,6 +105,8 @@ def validate_params(params: Params, batch: int | None = None) -> None:
       ValueError: naming the field and its allowed range or shape.
     """
     for name, value in flat_params(params).items():
+        if isinstance(value, jax.core.Tracer):
+            continue   # traced (under jax.grad or vmap): checked by its caller
         arr = np.asarray(value)
         allowed = [()] if batch is None else [(), (batch,)]
         if arr.shape not in allowed:
@@ -188,6 +191,4 @@ class Config:
 
 def as_arrays(params: Params) -> Params:
     """Params with every leaf a float64 array."""
-    import jax
-
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.float64), params)

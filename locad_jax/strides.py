@@ -118,10 +118,12 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     hist_nx = _push(carry.hist_nx, s_next[1:])
     hist_J = _push(carry.hist_J, J)
     # 9-11. Internal models and gradient, once the window is full.
-    g_fit, resid = learner.fit_and_gradient(hist_x, hist_p, hist_nx, hist_J, config.internal_model)
+    full = i + 1 > W
+    g_fit, resid = learner.fit_and_gradient(hist_x, hist_p, hist_nx, hist_J,
+                                            config.internal_model, full)
     if config.prediction_error_gate:
         g_fit = jnp.where(jnp.abs(resid) > params.prediction_error_threshold, 0.0, g_fit)
-    g = jnp.where(i + 1 > W, g_fit, carry.g)
+    g = jnp.where(full, g_fit, carry.g)
     # 12. Memory formation.
     form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
     dM, de = memory.loss_gradients(carry.M, carry.e, carry.c, p_good, J, p_default,

@@ -60,9 +60,16 @@ def test_measures_on_synthetic_curves():
 def test_phase_matrix():
     df = pd.DataFrame({"participant": np.repeat([0, 1], 4), "stride": np.tile(np.arange(4), 2),
                        "phase": np.tile(["a", "a", "b", "b"], 2), "x": np.arange(8.0)})
-    m, s = am.phase_matrix(df, "b", "x")
+    m, n = am.phase_matrix(df, "b", "x")
     np.testing.assert_array_equal(m, [[2, 3], [6, 7]])
-    np.testing.assert_array_equal(s, [2, 3])
+    np.testing.assert_array_equal(n, [2, 2])
+    # Participants reaching a phase at different strides are aligned on their own start.
+    df2 = df.copy()
+    df2.loc[5, "phase"] = "b"          # participant 1 enters "b" one stride earlier
+    m, n = am.phase_matrix(df2, "b", "x")
+    np.testing.assert_array_equal(m[0], [2, 3, np.nan])
+    np.testing.assert_array_equal(m[1], [5, 6, 7])
+    np.testing.assert_array_equal(am.plateau(m, 2), [2.5, 6.5])
     with pytest.raises(ValueError, match="phase"):
         am.phase_matrix(df, "c", "x")
 

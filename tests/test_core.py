@@ -211,3 +211,20 @@ def test_bad_config_and_inputs_rejected():
                                SPLIT, CFG)
     with pytest.raises(ValueError, match="unknown parameter"):
         lj.replace_params(lj.Params(), learnin_rate=1.0)
+
+
+@pytest.mark.slow
+def test_grad_through_a_whole_adaptation():
+    """jax.grad through simulate (40 strides, learner active) matches finite
+    differences. Slow: XLA takes ~2 min to compile the reverse pass on 2 cores."""
+    key = lj.participant_keys(2, 1)[0]
+    cfg = lj.Config(n_strides=40, quad=QUAD, record=("J",))
+
+    def mean_cost(gain):
+        return jnp.mean(lj.simulate(key, lj.Params(gain_scaling=gain), SPLIT, cfg).records["J"][-5:])
+
+    g = float(jax.grad(mean_cost)(1.0))
+    assert np.isfinite(g) and g != 0.0
+    h = 1e-6
+    fd = float((mean_cost(1.0 + h) - mean_cost(1.0 - h)) / (2 * h))
+    np.testing.assert_allclose(g, fd, rtol=1e-4)

@@ -1,0 +1,52 @@
+import json
+
+import numpy as np
+import pandas as pd
+
+from locad_jax import cli, experiments as ex, runner
+
+COLUMNS = {"participant", "stride", "time_s", "v_belt1", "v_belt2", "step_length_asymmetry",
+           "step_time_asymmetry", "stride_frequency_hz", "cost", "energy_rate",
+           "metabolic_rate_calorimetry", "fallen", "phase", *(f"p_{i}" for i in range(1, 9))}
+
+
+def test_locad_run_writes_table_record_and_figure(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = cli.main(["run", "figure2aRegularSplitBelt", "--participants", "2", "--strides", "40",
+                   "--set", "learning_rate=2e-4", "--out", str(out), "--quiet"])
+    assert rc == 0
+    df = pd.read_parquet(out / "strides.parquet")
+    assert COLUMNS <= set(df.columns)
+    assert len(df) == 2 * 40 and not df.fallen.any()
+    run = json.loads((out / "run.json").read_text())
+    assert run["experiment"] == "classic-split-belt" and run["settings"]["learning_rate"] == 2e-4
+    assert run["participants"] == 2 and run["falls"] == 0 and "version" in run
+    assert (out / "classic-split-belt.png").stat().st_size > 1000
+    assert not list(out.glob(".tmp*"))
+    text = capsys.readouterr().out
+    assert "2 participants x 40 strides" in text and "falls: 0" in text
+
+
+def test_locad_run_rejects_bad_settings(capsys):
+    assert cli.main(["run", "classic-split-belt", "--set", "learnin_rate=1"]) == 2
+    assert "learnin_rate" in capsys.readouterr().err
+    assert cli.main(["run", "classic-split-belt", "--set", "memory_rate=3"]) == 2
+    err = capsys.readouterr().err
+    assert "memory_rate" in err and "[0.0, 1.0]" in err
+    assert cli.main(["run", "no-such-experiment"]) == 2
+
+
+def test_experiments_listing(capsys):
+    cli.main(["experiments"])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 45
+    assert any("figure7aAbruptNoisy" in line for line in lines)
+
+
+def test_same_seed_same_numbers_at_any_population_chunking():
+    e = ex.get("abrupt-noisy")          # per-participant belt noise
+    whole = runner.run(e, 3, seed=5, n_strides=30)
+    parts = [runner.run(e, 1, seed=5, n_strides=30, first=j) for j in range(3)]
+    for k in ("J", "theta_end", "v_belt"):
+        np.testing.assert_allclose(whole.records[k],
+                                   np.concatenate([p.records[k] for p in parts]), rtol=1e-12)

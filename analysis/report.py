@@ -58,12 +58,6 @@ def after_effect(exp, post="post-adaptation", base="baseline"):
                                               am.phase_matrix(df, base, SLA)[0]))
 
 
-def savings_tau(exp, first, second, skip=5):
-    return Measure(exp, f"savings: tau({first}) - tau({second})",
-                   lambda df: am.savings(am.phase_matrix(df, first, SLA)[0],
-                                         am.phase_matrix(df, second, SLA)[0], skip=skip)[0])
-
-
 class Row(NamedTuple):
     """One comparison of Supplementary Table 1 (a versus b)."""
 
@@ -110,9 +104,9 @@ ROWS = [
     Row("perturbation size: more positive final asymmetry for the larger split", "Supp. Fig. 6b",
         plateau("leech-large", "adaptation 1"), plateau("leech-small", "adaptation 1"),
         False, "greater", "a > b"),
-    Row("perturbation duration: smaller savings after a shorter exposure", "Supp. Fig. 5",
-        savings_tau("roemmich-short-abrupt", "adaptation", "readaptation"),
-        savings_tau("roemmich-abrupt", "adaptation", "readaptation"), False, "less", "a < b"),
+    Row("perturbation duration: smaller savings (slower re-adaptation) after a shorter "
+        "exposure", "Supp. Fig. 5", tau("roemmich-short-abrupt", "readaptation"),
+        tau("roemmich-abrupt", "readaptation"), False, "greater", "a > b"),
 ]
 
 COLUMNS = ["comparison", "figure", "measure", "group_a", "group_b", "n_a", "n_b", "mean_a",
@@ -121,7 +115,7 @@ COLUMNS = ["comparison", "figure", "measure", "group_a", "group_b", "n_a", "n_b"
 
 
 def simulate_groups(names, participants: int, seed: int, progress: bool = False,
-                    cache: str | None = None) -> dict:
+                    cache: str | None = None, n_strides: int | None = None) -> dict:
     """Per-stride tables of each experiment in ``names`` (``participants`` each).
 
     With ``cache`` (a folder), each group's table is kept there as Parquet and
@@ -130,13 +124,13 @@ def simulate_groups(names, participants: int, seed: int, progress: bool = False,
     """
     out = {}
     for name in names:
-        path = None if cache is None else os.path.join(
-            cache, f"{name}-p{participants}-s{seed}.parquet")
+        tag = f"{name}-p{participants}-s{seed}" + (f"-n{n_strides}" if n_strides else "")
+        path = None if cache is None else os.path.join(cache, f"{tag}.parquet")
         if path and os.path.exists(path):
             out[name] = pd.read_parquet(path)
             continue
         e = ex.get(name)
-        r = runner.run(e, participants, seed, progress=progress)
+        r = runner.run(e, participants, seed, n_strides=n_strides, progress=progress)
         out[name] = population_table(r.records, r.strides, e.protocol, e.protocol.leg_length)
         if path:
             writing.write_parquet(out[name], path)
@@ -216,13 +210,18 @@ def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float) -> 
 
 
 def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool = False,
-               rows=ROWS) -> pd.DataFrame:
-    """Simulate the groups and write ``table_s1.csv``, ``report.md``, ``comparisons.png``."""
+               rows=ROWS, n_strides: int | None = None) -> pd.DataFrame:
+    """Simulate the groups and write ``table_s1.csv``, ``report.md``, ``comparisons.png``.
+
+    Each group's per-stride table is kept in ``out/groups/`` so that an
+    interrupted report resumes; ``n_strides`` shortens every run (tests).
+    """
     if participants < 3:
         raise ValueError(f"participants={participants}: a t-test needs at least 3 per group")
     names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
     t0 = time.perf_counter()
-    tables = simulate_groups(names, participants, seed, progress, cache=os.path.join(out, "groups"))
+    tables = simulate_groups(names, participants, seed, progress, os.path.join(out, "groups"),
+                             n_strides)
     wall = time.perf_counter() - t0
     table, values = table_s1(tables, rows)
     os.makedirs(out, exist_ok=True)

@@ -115,13 +115,17 @@ class Protocol(NamedTuple):
         return BeltSchedule(t=t, v=v)
 
     def phase_bounds(self) -> list:
-        """``[(label, t_start, t_end)]`` of each phase, non-dimensional."""
+        """``[(label, t_start, t_end)]`` of each phase, non-dimensional.
+
+        A 0-second phase (a gradual change) spans the ramp that leads to it.
+        """
         tu = C.time_unit(self.leg_length)
         out, t = [], 0.0
         for j, ph in enumerate(self.phases):
-            if j > 0:
-                t += self.ramp_s if ph.ramp_s is None else ph.ramp_s
-            out.append((ph.label, t / tu, (t + ph.seconds) / tu))
+            ramp = 0.0 if j == 0 else (self.ramp_s if ph.ramp_s is None else ph.ramp_s)
+            t += ramp
+            start = t - ramp if ph.seconds == 0 else t
+            out.append((ph.label, start / tu, (t + ph.seconds) / tu))
             t += ph.seconds
         return out
 
@@ -179,11 +183,14 @@ def schedules(protocol: Protocol, keys) -> BeltSchedule:
 
 
 def phase_labels(protocol: Protocol, t) -> np.ndarray:
-    """Label of the phase (or "ramp") at each non-dimensional time in ``t``."""
+    """Label of the phase (or "ramp") at each non-dimensional time in ``t``; after
+    the protocol's end the belts keep their last speeds, so the last label."""
     t = np.asarray(t)
     out = np.full(t.shape, "ramp", dtype=object)
-    for label, a, b in protocol.phase_bounds():
+    bounds = protocol.phase_bounds()
+    for label, a, b in bounds:
         out[(t >= a) & (t <= b)] = label
+    out[t > bounds[-1][2]] = bounds[-1][0]
     return out
 
 

@@ -94,3 +94,21 @@ def test_stats_against_scipy():
     assert d.p_value == pytest.approx(ref.pvalue) and d.df == 9
     assert stats.direction(d) == "a < b"
     assert stats.direction(stats.compare(x, y, paired=False)) == "no significant difference"
+
+
+def test_small_end_to_end_report(tmp_path):
+    from analysis import report
+
+    rows = [r for r in report.ROWS if r.comparison.startswith("perturbation size")]
+    table = report.run_report(str(tmp_path), participants=3, rows=rows, n_strides=400)
+    assert {"comparison", "measure", "test", "statistic", "df", "p_value", "effect_size",
+            "ci_low", "ci_high", "paper_direction", "found_direction",
+            "agrees"} <= set(table.columns)
+    assert len(table) == 2 and (table.df == 4).all()
+    assert table.iloc[0].found_direction == "a > b"           # larger split, larger transient
+    csv = pd.read_csv(tmp_path / "table_s1.csv")
+    assert list(csv.comparison) == list(table.comparison)
+    md = (tmp_path / "report.md").read_text()
+    assert "Supplementary Table 1" in md and "perturbation size" in md
+    assert (tmp_path / "comparisons.png").stat().st_size > 1000
+    assert len(list((tmp_path / "groups").glob("*.parquet"))) == 2

@@ -33,7 +33,7 @@ class Measure(NamedTuple):
 
 
 def transient(exp, phase, label=None):
-    return Measure(exp, label or f"|initial SLA| in {phase}",
+    return Measure(exp, label or f"initial SLA magnitude in {phase}",
                    lambda df: np.abs(am.initial_transient(am.phase_matrix(df, phase, SLA)[0])))
 
 
@@ -191,7 +191,7 @@ def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float) -> 
         "# Supplementary Table 1, simulated", "",
         f"{participants} simulated participants per group, seed {seed}, release settings "
         f"(per-participant learning-rate spread of 25% in the interference groups); "
-        f"simulated in {wall:.0f} s. Step length asymmetry (SLA) is eq. 9, relative to the "
+        f"this call simulated for {wall:.0f} s (groups already in groups/ are reused). Step length asymmetry (SLA) is eq. 9, relative to the "
         "fast belt. a and b are the two groups; a test's direction is about a - b.", "",
         f"Directions agreeing with the paper: {int(table.agrees.sum())} of {len(table)}.", "",
         "| comparison | figure | measure | test | t (df) | p | d | 95% CI of a - b | paper | found |",

@@ -78,10 +78,9 @@ def test_exoskeleton_assistance_versus_resistance():
     for name in ("exo-positive", "exo-negative"):
         m = table(name).groupby("stride")[["time_s", "stride_frequency_hz", "energy_rate"]].median()
         pre = m[(m.time_s > 40) & (m.time_s < 50)].mean()
-        on = m[(m.time_s > 51) & (m.time_s < 56)].mean()
         end = m.iloc[-20:].mean()
-        out[name] = pre, on, end
-    (pp, po, pe), (np_, no, ne) = out["exo-positive"], out["exo-negative"]
+        out[name] = pre, end
+    (pp, pe), (np_, ne) = out["exo-positive"], out["exo-negative"]
     # Opposite changes of stride frequency once adapted.
     assert pe.stride_frequency_hz < pp.stride_frequency_hz - 0.01
     assert ne.stride_frequency_hz > np_.stride_frequency_hz + 0.01

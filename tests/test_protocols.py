@@ -4,14 +4,12 @@ import glob
 import json
 import os
 
-import jax
 import numpy as np
 import pytest
 
 import locad_jax as lj
 from locad_jax import constants as C
 from locad_jax import experiments as ex
-from locad_jax import protocols as pr
 
 
 def _jsons(ref_dir):

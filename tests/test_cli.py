@@ -44,9 +44,10 @@ def test_experiments_listing(capsys):
 
 
 def test_same_seed_same_numbers_at_any_population_chunking():
-    e = ex.get("abrupt-noisy")          # per-participant belt noise
-    whole = runner.run(e, 3, seed=5, n_strides=30)
-    parts = [runner.run(e, 1, seed=5, n_strides=30, first=j) for j in range(3)]
-    for k in ("J", "theta_end", "v_belt"):
+    e = ex.get("interference-tatata")   # per-participant learning-rate spread
+    whole = runner.run(e, 3, seed=5, n_strides=40)
+    parts = [runner.run(e, 1, seed=5, n_strides=40, first=j) for j in range(3)]
+    assert len(set(np.asarray(whole.params.learning_rate).tolist())) == 3
+    for k in ("J", "theta_end", "p_good"):
         np.testing.assert_allclose(whole.records[k],
                                    np.concatenate([p.records[k] for p in parts]), rtol=1e-12)

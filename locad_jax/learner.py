@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from . import safe
 
 
-def least_squares(Z, Y, valid=True):
+def least_squares(Z, Y, valid=True, newest=-1):
     """Least-squares coefficients of ``Y ~ Z beta + intercept``.
 
     Columns are centred (this absorbs the constant column exactly) and
@@ -27,6 +27,7 @@ def least_squares(Z, Y, valid=True):
       Y: (W, m) targets.
       valid: () bool; where False (window not yet full) the fit is replaced
         by a harmless identity system, so that no NaN enters gradients.
+      newest: row of the newest record (for its residual).
 
     Returns:
       ``(beta (n, m), intercept (m,), newest residual (m,))``.
@@ -42,7 +43,7 @@ def least_squares(Z, Y, valid=True):
     rhs = jnp.where(valid, gram[:, n:], 0.0)
     factor = jax.scipy.linalg.cho_factor(lhs)
     beta = jax.scipy.linalg.cho_solve(factor, rhs) / scale[:, None]
-    return beta, ym - zm @ beta, Yc[-1] - Zc[-1] @ beta
+    return beta, ym - zm @ beta, Yc[newest] - Zc[newest] @ beta
 
 
 def asymptotic_gradient(A, B, F, G, internal_model: bool):
@@ -58,7 +59,8 @@ def asymptotic_gradient(A, B, F, G, internal_model: bool):
     return B.T @ z + G
 
 
-def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, valid=True):
+def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, valid=True,
+                     newest=-1):
     """Fit the internal models on a window and return the gradient.
 
     Args:
@@ -66,6 +68,7 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, 
       hist_next_x: (W, 4) next states x_{i+1}; hist_J: (W,) sensed costs.
       internal_model: static switch of :func:`asymptotic_gradient`.
       valid: () bool, whether the window is full (see :func:`least_squares`).
+      newest: row of the newest stride in the window.
 
     Returns:
       ``(g (8,), newest residual of the J model)``.
@@ -73,7 +76,7 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, 
     nx = hist_x.shape[1]
     Z = jnp.concatenate([hist_x, hist_p], axis=1)
     Y = jnp.concatenate([hist_next_x, hist_J[:, None]], axis=1)
-    beta, _, res = least_squares(Z, Y, valid)
+    beta, _, res = least_squares(Z, Y, valid, newest)
     A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
     F, G = beta[:nx, nx], beta[nx:, nx]
     return asymptotic_gradient(A, B, F, G, internal_model), res[nx]

@@ -28,8 +28,9 @@ class Carry(NamedTuple):
       M: (8, 2) memory slope; e: (2,) memory cost slope.
       c: (2,) context (sensed belt speeds) for the next stride.
       last_J: () sensed cost of the last stride (inf before the first).
-      hist_x, hist_p, hist_nx, hist_J: (W, 4), (W, 8), (W, 4), (W,) the last
-        W strides' states x_i (s without theta), p_try, x_{i+1} and J.
+      hist: (W, 17) ring buffer of the last W strides' records
+        ``[x_i (4), p_try (8), x_{i+1} (4), J]`` (x: s without theta); stride
+        i is in row ``i % W``.
       prev_t2: () second-half time of the last step (stance time; NaN at start).
       fallen: () bool; fall_stride: () int, 0-based stride of the fall or -1.
     """
@@ -43,10 +44,7 @@ class Carry(NamedTuple):
     e: jnp.ndarray
     c: jnp.ndarray
     last_J: jnp.ndarray
-    hist_x: jnp.ndarray
-    hist_p: jnp.ndarray
-    hist_nx: jnp.ndarray
-    hist_J: jnp.ndarray
+    hist: jnp.ndarray
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
     fall_stride: jnp.ndarray
@@ -65,14 +63,10 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None,
     return Carry(
         i=jnp.asarray(0, jnp.int32), t=t0, s=s0, p_good=p0, g=z(8), M=z((8, 2)), e=z(2),
         c=sch.speeds(schedule, t0), last_J=jnp.asarray(jnp.inf, jnp.float64),
-        hist_x=z((W, 4)), hist_p=z((W, 8)), hist_nx=z((W, 4)), hist_J=z(W),
+        hist=z((W, 17)),
         prev_t2=jnp.asarray(jnp.nan, jnp.float64), fallen=jnp.asarray(False),
         fall_stride=jnp.asarray(-1, jnp.int32),
     )
-
-
-def _push(hist, row):
-    return jnp.concatenate([hist[1:], row[None]], axis=0)
 
 
 def walk(s, p_try, t, params: Params, noise_v, schedule, config: Config):
@@ -112,15 +106,17 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                                              params.lambda_energy)
     # 7. Sensed cost.
     J = J_true * (1.0 + params.energy_noise_mult * z.energy_mult) + params.energy_noise_add * z.energy_add
-    # 8. Record in the rolling window.
-    hist_x = _push(carry.hist_x, carry.s[1:])
-    hist_p = _push(carry.hist_p, p_try)
-    hist_nx = _push(carry.hist_nx, s_next[1:])
-    hist_J = _push(carry.hist_J, J)
+    fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
+    stop = carry.fallen | fell
+    # 8. Record in the rolling window (ring buffer; a fallen walker's row is kept).
+    pos = i % W
+    row = jnp.concatenate([carry.s[1:], p_try, s_next[1:], J[None]])
+    row = jnp.where(stop, carry.hist[pos], row)
+    hist = jax.lax.dynamic_update_index_in_dim(carry.hist, row, pos, 0)
     # 9-11. Internal models and gradient, once the window is full.
     full = i + 1 > W
-    g_fit, resid = learner.fit_and_gradient(hist_x, hist_p, hist_nx, hist_J,
-                                            config.internal_model, full)
+    g_fit, resid = learner.fit_and_gradient(hist[:, 0:4], hist[:, 4:12], hist[:, 12:16],
+                                            hist[:, 16], config.internal_model, full, pos)
     if config.prediction_error_gate:
         g_fit = jnp.where(jnp.abs(resid) > params.prediction_error_threshold, 0.0, g_fit)
     g = jnp.where(full, g_fit, carry.g)
@@ -135,15 +131,13 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     t_end = outs.t_midstance[1]
     c = sch.speeds(schedule, t_end) * (1.0 + params.energy_noise_mult * z.context)
 
-    fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     new = Carry(
         i=i + 1, t=t_end, s=s_next, p_good=p_good, g=g, M=M, e=e, c=c, last_J=J,
-        hist_x=hist_x, hist_p=hist_p, hist_nx=hist_nx, hist_J=hist_J,
-        prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride,
+        hist=carry.hist, prev_t2=outs.second_half_time[1], fallen=carry.fallen,
+        fall_stride=carry.fall_stride,
     )
-    stop = carry.fallen | fell
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
-    new = new._replace(i=i + 1, fallen=stop,
+    new = new._replace(i=i + 1, hist=hist, fallen=stop,
                        fall_stride=jnp.where(~carry.fallen & fell, i, carry.fall_stride))
 
     stance = jnp.stack([carry.prev_t2 + outs.first_half_time[0],

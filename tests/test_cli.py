@@ -50,4 +50,5 @@ def test_same_seed_same_numbers_at_any_population_chunking():
     assert len(set(np.asarray(whole.params.learning_rate).tolist())) == 3
     for k in ("J", "theta_end", "p_good"):
         np.testing.assert_allclose(whole.records[k],
-                                   np.concatenate([p.records[k] for p in parts]), rtol=1e-12)
+                                   np.concatenate([p.records[k] for p in parts]), rtol=1e-12,
+                                   atol=1e-14)

@@ -20,8 +20,8 @@ import time
 
 import jax
 
-from . import halfstep
-from .params import Config, Params
+from .config import Config
+from .params import Params
 from .protocols import CLASSIC_SPLIT_BELT
 from .simulate import participant_keys, simulate_population
 
@@ -44,8 +44,7 @@ def _peak_rss_mb() -> float:
 def run(sizes, n_strides: int, repeats: int = 3,
         record=("J", "theta_end", "stance_time", "fallen"), every: int = 1):
     schedule = CLASSIC_SPLIT_BELT.schedule()
-    quad = halfstep.Quadrature(segments=halfstep.segments_for(schedule, exo=False))
-    config = Config(n_strides=n_strides, quad=quad, record=record, record_every=every)
+    config = Config(n_strides=n_strides, record=record, record_every=every)
     rows = []
     for n in sizes:
         keys = participant_keys(0, n)

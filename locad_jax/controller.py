@@ -1,36 +1,44 @@
 """The stabilizing step-to-step feedback controller (paper eq. 1).
 
 Controls of a step: the end-of-stance leg angle and the push-off impulse,
-``u = u_nominal + K (s - s_nominal)`` with the mid-stance errors below. The
-sensorimotor path (what the controller senses) is this module's
-extension point: sensed errors are computed in :func:`errors`.
+``u = u_nominal + K (s - s_nominal)``, from what the sensing path
+observes (:class:`locad_jax.sensing.Observation`). The plant
+(:mod:`locad_jax.walker`) takes the controls and knows nothing of who chose
+them.
 """
+
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
 from . import constants as C
+from .sensing import Observation
 
 
-def errors(state, nominals, v_belt, velocity_noise):
+class Controls(NamedTuple):
+    """Controls of one step (scalars)."""
+
+    theta_end: jnp.ndarray   # end-of-stance leg angle (rad), capped at 0.95 pi/4
+    push_off: jnp.ndarray    # push-off impulse P (non-dimensional)
+
+
+def errors(obs: Observation, nominals):
     """Sensed mid-stance errors (d_omega, d_y, d_S, d_vfoot): shape (4,).
 
     Args:
-      state: (5,) mid-stance state (theta, omega, y, S, v_sw).
+      obs: the observation at mid-stance.
       nominals: (5,) (theta_end_n, omega_n, P_n, y_n, S_n).
-      v_belt: speed of the stance belt at mid-stance.
-      velocity_noise: sensory noise added to the speed error (scaled).
     """
-    theta, omega, y, S = state[0], state[1], state[2], state[3]
-    d_omega = omega - nominals[1] + velocity_noise
+    theta, y, S = obs.state[0], obs.state[2], obs.state[3]
+    d_omega = obs.omega - nominals[1]
     d_y = jnp.sin(theta) + y - nominals[3]
     d_S = S - nominals[4]
-    d_lab = (omega + v_belt) - (nominals[1] + C.VFOOT_NOMINAL)
+    d_lab = obs.v_lab - (nominals[1] + C.VFOOT_NOMINAL)
     return jnp.stack([d_omega, d_y, d_S, d_lab - d_omega])
 
 
-def controls(state, nominals, v_belt, gains, velocity_noise):
-    """End-of-stance angle (capped at 0.95 pi/4) and push-off impulse."""
-    d = errors(state, nominals, v_belt, velocity_noise)
+def controls(obs: Observation, nominals, gains) -> Controls:
+    """Feedback law with (2, 4) ``gains`` (rows theta_end, P)."""
+    d = errors(obs, nominals)
     theta_e = jnp.minimum(nominals[0] + jnp.dot(gains[0], d), C.THETA_END_CAP)
-    P = nominals[2] + jnp.dot(gains[1], d)
-    return theta_e, P
+    return Controls(theta_e, nominals[2] + jnp.dot(gains[1], d))

@@ -1,16 +1,18 @@
 """One half step of stance: the inverted pendulum from one leg angle to another.
 
 Between events the stance dynamics ``theta'' = sin(theta) - a cos(theta) +
-s tau(theta)`` have a constant belt acceleration ``a`` and exoskeleton switch
-``s``, so the speed is known in closed form (energy integral)::
+sum_d s_d tau_d(theta)`` have a constant belt acceleration ``a`` and device
+switches ``s_d``, so the speed is known in closed form (energy integral)::
 
     omega^2(theta) = omega_c^2 + 2 (cos theta_c - cos theta)
-                     - 2 a (sin theta - sin theta_c) + 2 s (U(theta) - U(theta_c))
+                     - 2 a (sin theta - sin theta_c) + 2 sum_d s_d (U_d(theta) - U_d(theta_c))
 
 and only the duration ``integral dtheta / omega`` needs quadrature. Events
-are belt-schedule knots (``a`` changes) and the exoskeleton's switch-on time;
-a half step is split into a fixed, static number of such segments, each
-integrated with Gauss-Legendre quadrature (split at the torque's kinks), and
+are belt-schedule knots (``a`` changes) and the devices' switch-on times;
+the device forces follow :mod:`locad_jax.devices.base` (torque, potential,
+kinks, switch-on), whatever the device. A half step is split into a fixed,
+static number of such segments (``Config.segments``), each integrated with
+Gauss-Legendre quadrature (split at the forces' kinks), and
 an event inside a segment is located by Newton's method in theta on the
 Legendre interpolant of the integrand through the quadrature nodes. All work
 is fixed-size, so the function is smooth, vmappable and differentiable.
@@ -21,25 +23,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from . import devices, schedule as sch
-
-
-class Quadrature(NamedTuple):
-    """Static numerics of the half step (hashable).
-
-    Attributes:
-      nodes: Gauss-Legendre nodes per sub-interval for durations; an event
-        inside a segment is located on the Legendre interpolant of 1/omega
-        through the same nodes.
-      newton_iters: Newton iterations per event.
-      segments: time segments per half step (1 + events it can hold).
-      exo: whether the exoskeleton is present (adds kink sub-intervals).
-    """
-
-    nodes: int = 12
-    newton_iters: int = 3
-    segments: int = 2
-    exo: bool = False
+from . import schedule as sch
 
 
 def _gauss(n: int):
@@ -60,28 +44,29 @@ class _Law(NamedTuple):
     theta_c: jnp.ndarray
     w2_c: jnp.ndarray
     a: jnp.ndarray
-    exo_on: jnp.ndarray
-    exo: devices.Exoskeleton | None
+    forces: tuple        # device stance forces
+    on: tuple            # () float switch of each force in this segment
 
     def omega_sq(self, theta):
         w2 = (self.w2_c + 2.0 * (jnp.cos(self.theta_c) - jnp.cos(theta))
               - 2.0 * self.a * (jnp.sin(theta) - jnp.sin(self.theta_c)))
-        if self.exo is None:
-            return w2
-        pot = devices.potential(self.exo, theta) - devices.potential(self.exo, self.theta_c)
-        return w2 + 2.0 * self.exo_on * pot
+        for f, on in zip(self.forces, self.on):
+            w2 = w2 + 2.0 * on * (f.potential(theta) - f.potential(self.theta_c))
+        return w2
 
     def accel(self, theta):
         acc = jnp.sin(theta) - self.a * jnp.cos(theta)
-        if self.exo is None:
-            return acc
-        return acc + self.exo_on * devices.torque(self.exo, theta)
+        for f, on in zip(self.forces, self.on):
+            acc = acc + on * f.torque(theta)
+        return acc
 
 
-def _edges(lo, hi, law: _Law, quad: Quadrature):
-    if not quad.exo:
+def _edges(lo, hi, law: _Law):
+    """Sub-intervals of [lo, hi] split at the forces' kinks: (S,) starts and ends."""
+    if not law.forces:
         return jnp.stack([lo]), jnp.stack([hi])
-    k = jnp.clip(devices.kinks(law.exo), lo, hi)
+    k = jnp.concatenate([f.kinks() for f in law.forces])
+    k = jnp.clip(k if len(law.forces) == 1 else jnp.sort(k), lo, hi)
     e = jnp.concatenate([jnp.stack([lo]), k, jnp.stack([hi])])
     return e[:-1], e[1:]
 
@@ -118,9 +103,9 @@ class _Quad(NamedTuple):
         return jnp.sum(half * anti), jnp.sum(jnp.where(inside, rate, 0.0)) / n_in
 
 
-def _quadrature(lo, hi, law: _Law, quad: Quadrature, n: int, interp: bool = False) -> _Quad:
+def _quadrature(lo, hi, law: _Law, n: int, interp: bool = False) -> _Quad:
     x, w = _gauss(n)
-    a, b = _edges(lo, hi, law, quad)
+    a, b = _edges(lo, hi, law)
     half = 0.5 * (b - a)
     th = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
     w2 = law.omega_sq(th)
@@ -165,7 +150,7 @@ class HalfStep(NamedTuple):
 
 
 def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
-              exo: devices.Exoskeleton, quad: Quadrature) -> HalfStep:
+              forces: tuple, config) -> HalfStep:
     """Integrate stance from angle ``theta0`` at time ``t0`` to ``theta1``.
 
     Args:
@@ -173,24 +158,23 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
       theta1: target angle (> theta0).
       belt: belt under the stance foot (0 or 1), static.
       schedule: belt schedule.
-      exo: exoskeleton (torque from ``exo.start_time`` on).
-      quad: static numerics.
+      forces: device stance forces (each acting from its ``switch_on`` time).
+      config: static configuration (``segments``, ``nodes``, ``newton_iters``).
 
     Returns:
       A :class:`HalfStep`.
     """
+    n_seg = config.half_step_segments
     theta_c, w2_c, t_c, t_phase = theta0, omega0 * omega0, t0, t0
     dy = jnp.zeros_like(t0)
     fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
     done = fallen
-    for seg in range(quad.segments):
+    for seg in range(n_seg):
         a = sch.accel(schedule, t_phase, belt)
-        if quad.exo:
-            law = _Law(theta_c, w2_c, a, (t_phase >= exo.start_time).astype(t0.dtype), exo)
-        else:
-            law = _Law(theta_c, w2_c, a, 0.0, None)
-        last = seg == quad.segments - 1
-        q = _quadrature(theta_c, theta1, law, quad, quad.nodes, interp=not last)
+        on = tuple((t_phase >= f.switch_on).astype(t0.dtype) for f in forces)
+        law = _Law(theta_c, w2_c, a, tuple(forces), on)
+        last = seg == n_seg - 1
+        q = _quadrature(theta_c, theta1, law, config.nodes, interp=not last)
         t_full = q.total
         w2_full = law.omega_sq(theta1)
         fell_full = ~(_min_omega_sq(theta_c, theta1, w2_full, law, q) > 0.0)
@@ -199,13 +183,12 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
             t_ev = t_phase
         else:
             t_ev = sch.next_knot(schedule, t_phase)
-            if quad.exo:
-                t_ev = jnp.where(t_phase < exo.start_time,
-                                 jnp.minimum(t_ev, exo.start_time), t_ev)
+            for f in forces:
+                t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
             gap = t_ev - t_c
             event = fell_full | (t_full > gap)
             theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q,
-                               quad.newton_iters)
+                               config.newton_iters)
             t_part, _ = q.time_to(theta_ev)
             w2_ev = law.omega_sq(theta_ev)
             fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
@@ -224,15 +207,3 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
         t_phase = jnp.where(active & ~finish, t_ev, t_phase)
         done = done | finish | fallen
     return HalfStep(t=t_c, omega=jnp.sqrt(jnp.maximum(w2_c, 0.0)), dy=dy, fallen=fallen)
-
-
-def segments_for(schedule: sch.BeltSchedule, exo: bool, max_half_step: float = 4.0) -> int:
-    """Static number of segments so that no half step runs out of them.
-
-    A half step lasting at most ``max_half_step`` (non-dimensional; a normal
-    one lasts about 0.85) holds at most ``floor(max_half_step / gap) + 1``
-    knots, plus the exoskeleton's switch-on.
-    """
-    gap = sch.min_knot_gap(schedule)
-    knots = 1 if not np.isfinite(gap) else int(max_half_step // gap) + 1
-    return 1 + knots + int(exo)

@@ -7,10 +7,40 @@ without its first entry, theta, which is ~0 and would make the fit
 singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
 """
 
+import math
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from . import safe
+
+#: Entries of the state used by the internal models: s without theta.
+STATE_DIMS = 4
+N_CONTROLS = 8
+
+
+class Window(NamedTuple):
+    """Ring buffer of the last W strides' records; stride i is in row ``i % W``."""
+
+    x: jnp.ndarray        # (W, 4) mid-stance state x_i (s without theta)
+    p: jnp.ndarray        # (W, 8) controller tried, p_try,i
+    x_next: jnp.ndarray   # (W, 4) next mid-stance state x_{i+1}
+    J: jnp.ndarray        # (W,) sensed cost J_i
+
+
+class LearnerState(NamedTuple):
+    """State of the learner."""
+
+    g: jnp.ndarray        # (8,) gradient estimate (0 until the window is full)
+    window: Window
+
+
+def init(window: int) -> LearnerState:
+    """Zero gradient and an empty window of ``window`` strides."""
+    z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
+    return LearnerState(z(N_CONTROLS), Window(z(window, STATE_DIMS), z(window, N_CONTROLS),
+                                              z(window, STATE_DIMS), z(window)))
 
 
 def least_squares(Z, Y, valid=True, newest=-1):
@@ -33,10 +63,10 @@ def least_squares(Z, Y, valid=True, newest=-1):
       ``(beta (n, m), intercept (m,), newest residual (m,))``.
     """
     zm, ym = jnp.mean(Z, axis=0), jnp.mean(Y, axis=0)
-    Zc, Yc = Z - zm, Y - ym
+    Zc, Yc = Z - zm[None, :], Y - ym[None, :]
     scale = safe.norm(Zc, axis=0)
     scale = jnp.where(scale > 0, scale, 1.0)
-    Zs = Zc / scale
+    Zs = Zc / scale[None, :]
     n = Z.shape[1]
     gram = Zs.T @ jnp.concatenate([Zs, Yc], axis=1)          # (n, n + m)
     lhs = jnp.where(valid, gram[:, :n], jnp.eye(n))
@@ -87,3 +117,38 @@ def gradient_step(g, learning_rate, radius):
     dg = -learning_rate * g
     norm = safe.norm(dg)
     return dg * jnp.where(norm > radius, safe.divide(radius, norm), 1.0)
+
+
+def propose(state: LearnerState, params):
+    """Steps 1-2: the gradient step with its trust region ``r = rho sigma sqrt(8)``: (8,)."""
+    radius = params.trust_region * params.exploration * math.sqrt(N_CONTROLS)
+    return gradient_step(state.g, params.learning_rate, radius)
+
+
+def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
+    """Steps 8-11: record stride ``i`` in the window and refit once it is full.
+
+    Args:
+      state: learner state before stride ``i``.
+      i: () int, 0-based stride index.
+      s, s_next: (5,) mid-stance states before and after the stride.
+      p_try: (8,) controller tried; J: () sensed cost.
+      keep: () bool; where True (a fallen walker) the window row is not overwritten.
+      params: traced parameters; config: static configuration.
+
+    Returns:
+      ``(state, newest residual of the J model)``.
+    """
+    W = config.window
+    pos = i % W
+    old = jax.tree_util.tree_map(lambda a: a[pos], state.window)
+    row = Window(s[1:], p_try, s_next[1:], J)
+    row = jax.tree_util.tree_map(lambda o, n: jnp.where(keep, o, n), old, row)
+    win = jax.tree_util.tree_map(
+        lambda a, r: jax.lax.dynamic_update_index_in_dim(a, r, pos, 0), state.window, row)
+    full = i + 1 > W
+    g_fit, resid = fit_and_gradient(win.x, win.p, win.x_next, win.J, config.internal_model,
+                                    full, pos)
+    if config.prediction_error_gate:
+        g_fit = jnp.where(jnp.abs(resid) > params.prediction_error_threshold, 0.0, g_fit)
+    return LearnerState(jnp.where(full, g_fit, state.g), win), resid

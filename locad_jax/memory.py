@@ -4,7 +4,9 @@
 with slopes ``M`` (8, 2) and ``e`` (2,) learned by gradient descent on
 ``|p_good - p_mem|`` and ``|J - J_mem|``. Use of the memory is gated by a
 truncated cosine tuning with the negative gradient (paper Fig. 1d). The
-context is this module's extension point: anything with a (2,) vector.
+context (task parameters) is what :func:`sense_context` returns: today the
+two belt speeds; another context is a new function there and a new size of
+``M`` and ``e``.
 """
 
 from typing import NamedTuple
@@ -15,6 +17,25 @@ from . import constants as C
 from . import safe
 
 FD_STEP = 1e-4
+
+
+class MemoryState(NamedTuple):
+    """State of the memory."""
+
+    M: jnp.ndarray   # (8, 2) slope of the remembered controller in the context
+    e: jnp.ndarray   # (2,) slope of the remembered cost in the context
+    c: jnp.ndarray   # (2,) context sensed at the end of the last stride (belt speeds)
+
+
+def init(c0) -> MemoryState:
+    """Empty memory (zero slopes) at context ``c0`` (2,)."""
+    return MemoryState(jnp.zeros((8, 2), jnp.float64), jnp.zeros(2, jnp.float64),
+                       jnp.asarray(c0, jnp.float64))
+
+
+def sense_context(v_belt, z, params):
+    """Step 13: the context sensed at a stride's end, ``v_belt (1 + s_mult z)``: (2,)."""
+    return v_belt * (1.0 + params.energy_noise_mult * z)
 
 
 class MemoryUse(NamedTuple):
@@ -33,14 +54,15 @@ def recall(M, e, c, p_default, J0):
     return p_default + M @ dc, J0 + jnp.dot(e, dc)
 
 
-def use(M, e, c, p_good, g, p_default, J0, rate, power, last_J=None):
-    """Memory step ``dm = rate_eff (p_mem - p_good)`` (MODEL.md step 4).
+def use(state: MemoryState, p_good, g, p_default, params, last_J=None) -> MemoryUse:
+    """Steps 3-4: memory step ``dm = rate_eff (p_mem - p_good)`` toward the recalled controller.
 
-    ``rate_eff = rate ((1 + cos)/2)^power``, 0 when ``cos < 0``, ``rate``
-    when the cosine is undefined (0/0). With ``last_J`` given (energy gate),
-    no step is taken when ``last_J < J_mem``.
+    ``rate_eff = alpha_m ((1 + cos)/2)^power``, 0 when ``cos < 0``, ``alpha_m``
+    when the cosine with ``-g`` is undefined (0/0). With ``last_J`` given
+    (energy gate), no step is taken when ``last_J < J_mem``.
     """
-    pm, Jm = recall(M, e, c, p_default, J0)
+    rate, power = params.memory_rate, params.cosine_power
+    pm, Jm = recall(state.M, state.e, state.c, p_default, params.nominal_energy)
     d = pm - p_good
     den = safe.norm(d) * safe.norm(g)
     defined = den > 0
@@ -73,3 +95,16 @@ def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool):
     dM = (safe.norm(shifted) - safe.norm(r)) / h
     de = (jnp.abs(q - h * dc) - jnp.abs(q)) / h
     return dM, de
+
+
+def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exact: bool):
+    """Step 12: memory formation after stride ``i`` (only if ``i >= 1`` and the stride
+    was better than remembered, ``J < J_mem``, or the memory pointed away, ``cos < 0``).
+
+    Returns the state with new slopes (the context is unchanged).
+    """
+    form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
+    dM, de = loss_gradients(state.M, state.e, state.c, p_good, J, p_default,
+                            params.nominal_energy, exact)
+    rate = jnp.where(form, params.memory_formation_rate, 0.0)
+    return state._replace(M=state.M - rate * dM, e=state.e - rate * de)

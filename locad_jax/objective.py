@@ -1,9 +1,14 @@
-"""The performance objective of a stride (the learner's cost).
+"""The performance objective of a stride (the learner's cost), a registry by name.
 
-``J = lambda f_energy + (1 - lambda) 10 f_sym`` with the stride's energy rate
-and the squared difference of the two steps' end-of-stance angles. Other
-objectives (kinematic task error, ...) slot in here.
+An objective (``Config.objective``) is an :class:`Objective`:
+``init(params) -> state`` and ``cost(state, outs, params) -> (state, J)``
+with the stride's per-step outputs (:class:`locad_jax.walker.StepOut` of
+(2,) arrays). The release's is ``J = lambda f_energy + (1 - lambda) 10 f_sym``
+with the stride's energy rate and the squared difference of the two steps'
+end-of-stance angles; ``energy`` and ``symmetry`` are its two ends.
 """
+
+from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
 
@@ -11,12 +16,43 @@ SYMMETRY_SCALE = 10.0
 
 
 def energy_rate(step_energy, step_time):
-    """Stride-average metabolic rate: (E1 + E2) / (T1 + T2)."""
-    return jnp.sum(step_energy) / jnp.sum(step_time)
+    """Stride-average metabolic rate ``(E1 + E2) / (T1 + T2)`` from (..., 2) arrays."""
+    return jnp.sum(step_energy, axis=-1) / jnp.sum(step_time, axis=-1)
+
+
+def symmetry_cost(theta_end):
+    """``f_sym = (theta_e1 - theta_e2)^2`` from (..., 2) end-of-stance angles."""
+    return (theta_end[..., 0] - theta_end[..., 1]) ** 2
 
 
 def stride_cost(step_energy, step_time, theta_end, lambda_energy):
-    """``(J, f_energy)`` of a stride from per-step (2,) arrays."""
+    """``(J, f_energy)`` of the release's objective from per-step (2,) arrays."""
     f_energy = energy_rate(step_energy, step_time)
-    f_sym = (theta_end[0] - theta_end[1]) ** 2
-    return lambda_energy * f_energy + (1.0 - lambda_energy) * SYMMETRY_SCALE * f_sym, f_energy
+    return (lambda_energy * f_energy
+            + (1.0 - lambda_energy) * SYMMETRY_SCALE * symmetry_cost(theta_end)), f_energy
+
+
+def sensed(J, z_mult, z_add, params):
+    """The cost the learner senses: ``J (1 + s_mult z_mult) + s_add z_add``."""
+    return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
+
+
+class Objective(NamedTuple):
+    """A registered objective (static)."""
+
+    name: str
+    init: Callable
+    cost: Callable
+
+
+def _stateless(name, fn):
+    return Objective(name, lambda params: (), lambda state, outs, params: (state, fn(outs, params)))
+
+
+#: Registered objectives.
+REGISTRY = {o.name: o for o in (
+    _stateless("energy_symmetry", lambda o, p: stride_cost(o.energy, o.step_time, o.theta_end,
+                                                           p.lambda_energy)[0]),
+    _stateless("energy", lambda o, p: energy_rate(o.energy, o.step_time)),
+    _stateless("symmetry", lambda o, p: SYMMETRY_SCALE * symmetry_cost(o.theta_end)),
+)}

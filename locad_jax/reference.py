@@ -16,8 +16,9 @@ import numpy as np
 import pandas as pd
 
 from . import constants as C
-from . import devices, halfstep, noise as noise_mod, schedule as sch, walker
-from .params import Config, Params
+from . import controller, devices, noise as noise_mod, schedule as sch, sensing, walker
+from .config import Config, resolve
+from .params import Params, replace_params
 from .simulate import simulate
 
 ONESTEP_OUTPUTS = (
@@ -43,10 +44,13 @@ def _knots(df: pd.DataFrame) -> np.ndarray:
     return np.stack([df[c].to_numpy(np.float64) for c in cols], axis=1)  # (n, K, 3)
 
 
-def _step_batch(state, nom, t0, odd, sched, exo, quad):
+def _step_batch(state, nom, t0, odd, sched, exo, config):
+    """One controlled step per row (no sensory noise), vmapped."""
     def one(s, n, t, sc, ex):
-        return walker.step(s, n, t, odd, jnp.asarray(C.GAINS), 0.0, sc, ex,
-                           walker.StepOptions(quad=quad))
+        v = sch.speed(sc, t, 0 if odd else 1)
+        u = controller.controls(sensing.Observation(s, s[1], s[1] + v), n, jnp.asarray(C.GAINS))
+        forces = (devices.exoskeleton.triangle(ex),) if config.devices else ()
+        return walker.step(s, u, t, odd, walker.Environment(sc, forces), n[3], config)
     return jax.jit(jax.vmap(one))(state, nom, t0, sched, exo)
 
 
@@ -76,12 +80,12 @@ def replay_onestep(csv_path) -> pd.DataFrame:
             if rows.size == 0:
                 continue
             scheds = [sch.make_schedule(knots[r]) for r in rows]
-            segs = max(halfstep.segments_for(s, exo_on) for s in scheds)
             sched = sch.BeltSchedule(jnp.stack([s.t for s in scheds]), jnp.stack([s.v for s in scheds]))
             exo = devices.Exoskeleton(*(jnp.asarray(exo_vals[rows, j]) for j in range(4)))
-            quad = halfstep.Quadrature(segments=segs, exo=exo_on)
+            config = resolve(Config(), sched, Params(exo=exo))
             ns, o = _step_batch(jnp.asarray(state[rows]), jnp.asarray(nom[rows]),
-                                jnp.asarray(df["t0"].to_numpy(np.float64)[rows]), odd, sched, exo, quad)
+                                jnp.asarray(df["t0"].to_numpy(np.float64)[rows]), odd, sched, exo,
+                                config)
             ns = np.asarray(ns)
             vals = {
                 "out_theta": ns[:, 0], "out_omega": ns[:, 1], "out_y": ns[:, 2], "out_S": ns[:, 3],
@@ -113,16 +117,13 @@ def load_case(case_dir):
     unknown = set(st) - set(names)
     if unknown:
         raise ValueError(f"case.json settings: unknown setting {sorted(unknown)[0]!r}")
-    exo = case.get("exo")
-    params = Params(**{names[k]: float(v) for k, v in st.items()})
-    if exo:
-        params = params._replace(exo=devices.Exoskeleton(
-            float(exo["magnitude"]), float(exo["half_width"]), float(exo["start_angle"]),
-            float(exo["start_time"])))
+    exo = case.get("exo") or {}
+    params = replace_params(Params(), **{names[k]: float(v) for k, v in st.items()},
+                            **{f"exo.{k}": float(exo[k]) for k in devices.Exoskeleton._fields
+                               if k in exo})
     schedule = sch.make_schedule(case["schedule"])
     n = int(case["n_strides"])
-    quad = halfstep.Quadrature(segments=halfstep.segments_for(schedule, bool(exo)), exo=bool(exo))
-    config = Config(n_strides=n, quad=quad)
+    config = resolve(Config(n_strides=n), schedule, params)
     z = pd.read_csv(os.path.join(case_dir, "noise.csv"))
     missing = [c for c in NOISE_COLUMNS if c not in z]
     if missing:

@@ -12,9 +12,9 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from . import halfstep
 from .experiments import Experiment
-from .params import Config, Params, validate_params
+from .config import Config, resolve
+from .params import Params, validate_params
 from .simulate import init_population_carry, participant_keys, simulate_population
 from .table import TABLE_RECORDS
 
@@ -39,10 +39,8 @@ def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
 
 
 def config_for(exp_params: Params, schedule, n: int, record=TABLE_RECORDS, **kw) -> Config:
-    """Static configuration with the half-step segments this schedule needs."""
-    has_exo = bool(np.any(np.asarray(exp_params.exo.magnitude) != 0))
-    quad = halfstep.Quadrature(segments=halfstep.segments_for(schedule, has_exo), exo=has_exo)
-    return Config(n_strides=n, quad=quad, record=record, **kw)
+    """Static configuration with the numerics this schedule and these devices need."""
+    return resolve(Config(n_strides=n, record=record, **kw), schedule, exp_params)
 
 
 def run_population(keys, params: Params, schedule, n_strides: int, record=TABLE_RECORDS,
@@ -61,7 +59,7 @@ def run_population(keys, params: Params, schedule, n_strides: int, record=TABLE_
     validate_params(params, n_rows)
     chunk = chunk_size(n_strides, record_every)
     cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk))
-    carry = init_population_carry(schedule, cfg, n_rows)
+    carry = init_population_carry(schedule, cfg, n_rows, params=params)
     recs, strides = [], []
     t0 = time.perf_counter()
     from tqdm import tqdm

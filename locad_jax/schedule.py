@@ -102,8 +102,9 @@ def next_knot(schedule: BeltSchedule, t):
 
 
 def min_knot_gap(schedule: BeltSchedule) -> float:
-    """Smallest positive gap between knot times (``inf`` for a flat table)."""
+    """Smallest positive gap between knot times of one or a batch of schedules (``inf``: flat)."""
     t = np.asarray(schedule.t)
-    gaps = np.diff(t[t < PAD_TIME])
-    gaps = gaps[gaps > 0]
+    t = t.reshape(-1, t.shape[-1])   # one row per schedule of a batch
+    gaps = np.diff(t, axis=-1)
+    gaps = gaps[(gaps > 0) & (t[:, 1:] < PAD_TIME)]
     return float(gaps.min()) if gaps.size else float("inf")

@@ -3,7 +3,8 @@
 ``simulate`` scans :func:`locad_jax.strides.stride` over strides;
 ``simulate_population`` vmaps it over participants' keys, parameters (any
 leaf of :class:`Params` with a leading axis), schedules and noise. Both are
-jitted here, at the public boundary, after their inputs are validated.
+jitted here, at the public boundary, after their inputs are validated and
+the static numerics are derived from them (:func:`locad_jax.config.resolve`).
 """
 
 import functools
@@ -16,7 +17,8 @@ import numpy as np
 from . import constants as C
 from . import noise as noise_mod
 from . import schedule as sch
-from .params import Config, Params, as_arrays, validate_params
+from .config import Config, resolve
+from .params import Params, as_arrays, batch_axes, validate_params
 from .strides import Carry, init_carry, stride
 
 
@@ -78,24 +80,29 @@ def _run(key, params: Params, schedule, p_default, carry, noise, config: Config)
 
 def _single(key, params, schedule, p_default, carry, noise, config):
     if carry is None:
-        carry = init_carry(schedule, config, p_default)
+        carry = init_carry(schedule, config, p_default, params)
     return _run(key, params, schedule, p_default, carry, noise, config)
 
 
 _single_jit = jax.jit(_single, static_argnames=("config",))
 
 
-def init_population_carry(schedule, config: Config, n: int, p_default=None) -> Carry:
+def init_population_carry(schedule, config: Config, n: int, p_default=None,
+                          params: Params = Params()) -> Carry:
     """Batched initial carry of ``n`` participants (one schedule or a batched one).
 
     Passing it as ``carry`` from the first chunk on keeps one compiled program
     for every chunk of a long run.
     """
     schedule = _check_schedule(schedule, n)
+    validate_params(params, n)
+    config = resolve(config, schedule, params)
     p0 = _p_default(p_default)
-    if schedule.t.ndim == 2:
-        return jax.vmap(lambda s: init_carry(s, config, p0))(schedule)
-    c = init_carry(schedule, config, p0)
+    params = as_arrays(params)
+    axes = (0 if schedule.t.ndim == 2 else None, batch_axes(params))
+    if any(a == 0 for a in jax.tree_util.tree_leaves(axes)):
+        return jax.vmap(lambda s, p: init_carry(s, config, p0, p), in_axes=axes)(schedule, params)
+    c = init_carry(schedule, config, p0, params)
     return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), c)
 
 
@@ -162,6 +169,7 @@ def simulate(key, params: Params = Params(), schedule=None, config: Config = Con
         raise ValueError("schedule: required (a BeltSchedule or rows [t, v1, v2])")
     validate_params(params)
     schedule = _check_schedule(schedule)
+    config = resolve(config, schedule, params)
     if noise is None:
         key = _check_key(key)
         if key is None:
@@ -172,11 +180,6 @@ def simulate(key, params: Params = Params(), schedule=None, config: Config = Con
         key = None
     return _single_jit(key, as_arrays(params), schedule, _p_default(p_default), carry, noise,
                        config=config)
-
-
-def _axes(tree, batched_ndim):
-    """vmap axes: 0 for leaves with more dims than unbatched, else None."""
-    return jax.tree_util.tree_map(lambda x: 0 if np.ndim(x) > batched_ndim else None, tree)
 
 
 def _population(keys, params, schedule, p_default, carry, noise, *, config, axes_def, axes_leaves):
@@ -225,10 +228,11 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
         batch = int(keys.shape[0])
     validate_params(params, batch)
     schedule = _check_schedule(schedule, batch)
+    config = resolve(config, schedule, params)
     params = as_arrays(params)
     in_axes = (
         None if keys is None else 0,
-        _axes(params, 0),
+        batch_axes(params),
         sch.BeltSchedule(*(0 if schedule.t.ndim == 2 else None,) * 2),
         None,
         None if carry is None else 0,

@@ -1,150 +1,174 @@
 """One stride of the learner and walker (MODEL.md "Learner and memory").
 
-A pure single-participant function ``stride(carry, noise, ...)`` in exactly
-the release's order of operations; :mod:`locad_jax.simulate` scans it.
+A pure single-participant function ``stride(carry, noise, ...)`` that
+composes the components in the release's order of operations:
+
+1-2. learner proposes the gradient step (trust region)   :mod:`learner`
+3-4. memory recalls and steps toward its controller      :mod:`memory`
+5.   new controller ``p_good`` and the one tried ``p_try``
+6.   two steps: sensing -> controller -> devices -> plant :mod:`sensing`,
+     :mod:`controller`, :mod:`devices`, :mod:`walker`
+7.   cost of the stride, as sensed                        :mod:`objective`
+8-11. learner records the stride and refits              :mod:`learner`
+12.  memory formation                                    :mod:`memory`
+13.  next context, sensed at the stride's end            :mod:`memory`
+
+:mod:`locad_jax.simulate` scans it over strides.
 """
 
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import constants as C
-from . import learner, memory, objective, schedule as sch, walker
+from . import controller, learner, memory, objective, schedule as sch, sensing, walker
+from .config import Config
+from .learner import LearnerState
+from .memory import MemoryState
 from .noise import Noise
-from .params import Config, Params
+from .params import Params
 
 
 class Carry(NamedTuple):
-    """State carried between strides (one participant).
+    """State carried between strides (one participant): the components' states.
 
     Attributes:
-      i: () int, 0-based index of the next stride.
-      t: () time at the start of the next stride.
-      s: (5,) mid-stance state (theta, omega, y, S, v_sw).
+      i: () int32, 0-based index of the next stride.
+      t: () time at the start of the next stride (sqrt(L/g)).
+      s: (5,) mid-stance state of the walker (theta, omega, y, S, v_sw).
       p_good: (8,) current controller.
-      g: (8,) gradient estimate.
-      M: (8, 2) memory slope; e: (2,) memory cost slope.
-      c: (2,) context (sensed belt speeds) for the next stride.
+      learner: gradient estimate and its window.
+      memory: memory slopes and the context for the next stride.
+      sensing: state of the sensing path (``()`` for the release's).
+      objective: state of the objective (``()`` for the release's).
+      devices: tuple of device states, in ``Config.devices`` order.
       last_J: () sensed cost of the last stride (inf before the first).
-      hist: (W, 17) ring buffer of the last W strides' records
-        ``[x_i (4), p_try (8), x_{i+1} (4), J]`` (x: s without theta); stride
-        i is in row ``i % W``.
-      prev_t2: () second-half time of the last step (stance time; NaN at start).
-      fallen: () bool; fall_stride: () int, 0-based stride of the fall or -1.
+      prev_t2: () second-half time of the last step (NaN at the start).
+      fallen: () bool; fall_stride: () int32, 0-based stride of the fall or -1.
     """
 
     i: jnp.ndarray
     t: jnp.ndarray
     s: jnp.ndarray
     p_good: jnp.ndarray
-    g: jnp.ndarray
-    M: jnp.ndarray
-    e: jnp.ndarray
-    c: jnp.ndarray
+    learner: LearnerState
+    memory: MemoryState
+    sensing: tuple
+    objective: tuple
+    devices: tuple
     last_J: jnp.ndarray
-    hist: jnp.ndarray
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
     fall_stride: jnp.ndarray
 
 
-def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None,
+def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, params=None,
                state=None, t0=0.0) -> Carry:
-    """Carry at the start of a run: default controller, empty memory and history."""
+    """Carry at the start of a run: default controller, empty memory and window.
+
+    ``config`` must be resolved (:func:`locad_jax.config.resolve`) when it has devices.
+    """
+    params = Params() if params is None else params
     p0 = jnp.asarray(C.DEFAULT_P if p_default is None else p_default, dtype=jnp.float64)
     s0 = jnp.asarray(C.INITIAL_STATE if state is None else state, dtype=jnp.float64)
     t0 = jnp.asarray(t0, dtype=jnp.float64)
-    W = config.window
-    def z(shape):
-        return jnp.zeros(shape, jnp.float64)
-
     return Carry(
-        i=jnp.asarray(0, jnp.int32), t=t0, s=s0, p_good=p0, g=z(8), M=z((8, 2)), e=z(2),
-        c=sch.speeds(schedule, t0), last_J=jnp.asarray(jnp.inf, jnp.float64),
-        hist=z((W, 17)),
-        prev_t2=jnp.asarray(jnp.nan, jnp.float64), fallen=jnp.asarray(False),
-        fall_stride=jnp.asarray(-1, jnp.int32),
+        i=jnp.asarray(0, jnp.int32), t=t0, s=s0, p_good=p0,
+        learner=learner.init(config.window), memory=memory.init(sch.speeds(schedule, t0)),
+        sensing=sensing.REGISTRY[config.sensing].init(params),
+        objective=objective.REGISTRY[config.objective].init(params),
+        devices=tuple(d.init(getattr(params, d.field), p0) for d in config.device_list),
+        last_J=jnp.asarray(jnp.inf, jnp.float64), prev_t2=jnp.asarray(jnp.nan, jnp.float64),
+        fallen=jnp.asarray(False), fall_stride=jnp.asarray(-1, jnp.int32),
     )
 
 
-def walk(s, p_try, t, params: Params, noise_v, schedule, config: Config):
-    """The walker's two steps of a stride with controller ``p_try`` (8,)."""
-    gains = jnp.asarray(C.GAINS) * params.gain_scaling
+def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: Config,
+                    sense_state, device_states):
+    """The walker's two steps of a stride with controller ``p_try`` (8,).
+
+    Each step: the sensing path observes, the controller chooses the
+    controls, the devices give their stance forces, the plant steps.
+
+    Returns:
+      ``(s_next (5,), outs, sense_state, device_states)`` with ``outs`` a
+      :class:`~locad_jax.walker.StepOut` of (2,) arrays (odd, even step).
+    """
+    gains = params.gains * params.gain_scaling
     zero = jnp.zeros((), dtype=p_try.dtype)
-    nom1 = jnp.concatenate([p_try[0:3], jnp.stack([zero, zero])])
-    nom2 = p_try[3:8]
-    opts = config.step_options
-    s1, o1 = walker.step(s, nom1, t, True, gains, params.velocity_noise * noise_v[0],
-                         schedule, params.exo, opts)
-    s2, o2 = walker.step(s1, nom2, o1.t_midstance, False, gains,
-                         params.velocity_noise * noise_v[1], schedule, params.exo, opts)
-    outs = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), o1, o2)
-    return s2, outs
+    noms = (jnp.concatenate([p_try[0:3], jnp.stack([zero, zero])]), p_try[3:8])
+    path = sensing.REGISTRY[config.sensing]
+    devs = config.device_list
+    groups = [getattr(params, d.field) for d in devs]
+    outs = []
+    for k, odd in enumerate((True, False)):
+        v_stance = sch.speed(schedule, t, 0 if odd else 1)
+        sense_state, obs = path.observe(sense_state, s, v_stance, z_velocity[k], params)
+        u = controller.controls(obs, noms[k], gains)
+        forces = tuple(d.stance(g, st, u.theta_end) for d, g, st in zip(devs, groups, device_states))
+        s, o = walker.step(s, u, t, odd, walker.Environment(schedule, forces), noms[k][3], config)
+        device_states = tuple(d.update(g, st, u.theta_end)
+                              for d, g, st in zip(devs, groups, device_states))
+        t = o.t_midstance
+        outs.append(o)
+    outs = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), *outs)
+    return s, outs, sense_state, device_states
+
+
+def walk(s, p_try, t, params: Params, z_velocity, schedule, config: Config):
+    """One stride's two steps from fresh sensing and device states: ``(s_next (5,), outs)``."""
+    fresh = init_carry(schedule, config, params=params)
+    s, outs, _, _ = walk_components(s, p_try, t, params, z_velocity, schedule, config,
+                                    fresh.sensing, fresh.devices)
+    return s, outs
 
 
 def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p_default,
            config: Config):
     """One stride. Returns ``(next carry, record dict)`` (records NaN once fallen)."""
-    W = config.window
     i = carry.i
-    # 1-2. Exploration and gradient step with trust region.
+    # 1-2. Exploration and the learner's gradient step.
     xi = params.exploration * z.explore
-    radius = params.trust_region * params.exploration * np.sqrt(8.0)
-    dg = learner.gradient_step(carry.g, params.learning_rate, radius)
+    dg = learner.propose(carry.learner, params)
     # 3-4. Memory use.
-    mu = memory.use(carry.M, carry.e, carry.c, carry.p_good, carry.g, p_default,
-                    params.nominal_energy, params.memory_rate, params.cosine_power,
+    mu = memory.use(carry.memory, carry.p_good, carry.learner.g, p_default, params,
                     carry.last_J if config.energy_gate else None)
     # 5. New controller and the one tried.
     p_good = carry.p_good + mu.dm + dg
     p_try = p_good + xi
     # 6. Walk one stride.
-    s_next, outs = walk(carry.s, p_try, carry.t, params, z.velocity, schedule, config)
-    J_true, f_energy = objective.stride_cost(outs.energy, outs.step_time, outs.theta_end,
-                                             params.lambda_energy)
-    # 7. Sensed cost.
-    J = J_true * (1.0 + params.energy_noise_mult * z.energy_mult) + params.energy_noise_add * z.energy_add
+    s_next, outs, sense_state, dev_states = walk_components(
+        carry.s, p_try, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices)
+    # 7. Cost, as sensed.
+    obj_state, J_true = objective.REGISTRY[config.objective].cost(carry.objective, outs, params)
+    J = objective.sensed(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
-    # 8. Record in the rolling window (ring buffer; a fallen walker's row is kept).
-    pos = i % W
-    row = jnp.concatenate([carry.s[1:], p_try, s_next[1:], J[None]])
-    row = jnp.where(stop, carry.hist[pos], row)
-    hist = jax.lax.dynamic_update_index_in_dim(carry.hist, row, pos, 0)
-    # 9-11. Internal models and gradient, once the window is full.
-    full = i + 1 > W
-    g_fit, resid = learner.fit_and_gradient(hist[:, 0:4], hist[:, 4:12], hist[:, 12:16],
-                                            hist[:, 16], config.internal_model, full, pos)
-    if config.prediction_error_gate:
-        g_fit = jnp.where(jnp.abs(resid) > params.prediction_error_threshold, 0.0, g_fit)
-    g = jnp.where(full, g_fit, carry.g)
+    # 8-11. The learner records the stride and refits (a fallen walker's window is kept).
+    learn, _ = learner.update(carry.learner, i, carry.s, p_try, s_next, J, stop, params, config)
     # 12. Memory formation.
-    form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
-    dM, de = memory.loss_gradients(carry.M, carry.e, carry.c, p_good, J, p_default,
-                                   params.nominal_energy, config.memory_derivative == "exact")
-    rate_f = jnp.where(form, params.memory_formation_rate, 0.0)
-    M = carry.M - rate_f * dM
-    e = carry.e - rate_f * de
+    mem = memory.form(carry.memory, mu, i, p_good, J, p_default, params,
+                      config.memory_derivative == "exact")
     # 13. Next context, sensed at the stride's end.
     t_end = outs.t_midstance[1]
-    c = sch.speeds(schedule, t_end) * (1.0 + params.energy_noise_mult * z.context)
+    mem = mem._replace(c=memory.sense_context(sch.speeds(schedule, t_end), z.context, params))
 
     new = Carry(
-        i=i + 1, t=t_end, s=s_next, p_good=p_good, g=g, M=M, e=e, c=c, last_J=J,
-        hist=carry.hist, prev_t2=outs.second_half_time[1], fallen=carry.fallen,
-        fall_stride=carry.fall_stride,
+        i=i + 1, t=t_end, s=s_next, p_good=p_good, learner=learn, memory=mem,
+        sensing=sense_state, objective=obj_state, devices=dev_states, last_J=J,
+        prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride,
     )
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
-    new = new._replace(i=i + 1, hist=hist, fallen=stop,
+    new = new._replace(i=i + 1, learner=new.learner._replace(window=learn.window), fallen=stop,
                        fall_stride=jnp.where(~carry.fallen & fell, i, carry.fall_stride))
 
     stance = jnp.stack([carry.prev_t2 + outs.first_half_time[0],
                         outs.second_half_time[0] + outs.first_half_time[1]])
     rec = dict(
-        t_start=carry.t, t_end=t_end, context=carry.c, state=carry.s, p_good=p_good,
-        p_try=p_try, J=J, f_energy=f_energy, grad=g, memory_M=M, memory_e=e,
+        t_start=carry.t, t_end=t_end, context=carry.memory.c, state=carry.s, p_good=p_good,
+        p_try=p_try, J=J, f_energy=objective.energy_rate(outs.energy, outs.step_time),
+        grad=learn.g, memory_M=mem.M, memory_e=mem.e,
         memory_cos=jnp.where(mu.cos_defined, mu.cos, jnp.nan),
         v_belt=sch.speeds(schedule, carry.t), theta_end=outs.theta_end, push_off=outs.push_off,
         step_time=outs.step_time, first_half_time=outs.first_half_time, stance_time=stance,

@@ -1,9 +1,10 @@
-"""The walker's step: mid-stance to mid-stance (MODEL.md "One step").
+"""The plant: the walker's step from mid-stance to mid-stance (MODEL.md "One step").
 
 Inputs are the mid-stance state ``s = (theta, omega, y, S, v_sw)``, the
-step's controller nominals and the time; the step applies the feedback
-controller, integrates the first half of stance, applies push-off and heel
-strike, integrates the second half and prices the step.
+step's controls (end-of-stance angle, push-off impulse), the time and the
+environment (belts, devices); the step integrates the first half of stance,
+applies push-off and heel strike, integrates the second half and prices the
+step. Who chose the controls (:mod:`locad_jax.controller`) is not its concern.
 """
 
 from typing import NamedTuple
@@ -11,20 +12,21 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from . import constants as C
-from . import controller, devices, halfstep, schedule as sch
+from . import halfstep, schedule as sch
+from .controller import Controls
 
 
-class StepOptions(NamedTuple):
-    """Static options of the step.
+class Environment(NamedTuple):
+    """What the walker walks in during one step.
 
     Attributes:
-      quad: half-step numerics.
-      physical_second_half: the second half of stance uses the heel-strike
-        belt (physically right) instead of the push-off belt (the release).
+      schedule: the belt schedule.
+      forces: stance forces of the devices for this step (see
+        :mod:`locad_jax.devices.base`); ``()`` without devices.
     """
 
-    quad: halfstep.Quadrature = halfstep.Quadrature()
-    physical_second_half: bool = False
+    schedule: sch.BeltSchedule
+    forces: tuple = ()
 
 
 class StepOut(NamedTuple):
@@ -52,32 +54,30 @@ def swing_cost(T, v_start, v_end):
     return C.SWING_COEF * jnp.sqrt(f * f + C.SWING_EPS ** 2)
 
 
-def step(state, nominals, t0, step_odd: bool, gains, velocity_noise, schedule: sch.BeltSchedule,
-         exo: devices.Exoskeleton, options: StepOptions):
+def step(state, controls: Controls, t0, step_odd: bool, env: Environment, nominal_y, config):
     """One step from mid-stance to the next mid-stance.
 
     Args:
       state: (5,) mid-stance state (theta, omega, y, S, v_sw).
-      nominals: (5,) this step's (theta_end_n, omega_n, P_n, y_n, S_n).
+      controls: the step's end-of-stance angle and push-off impulse.
       t0: start time.
       step_odd: static; odd steps stand on belt 1, even steps on belt 2.
-      gains: (2, 4) feedback gains (rows theta_end, P).
-      velocity_noise: sensed speed error added to d_omega (already scaled).
-      schedule: belt schedule.
-      exo: exoskeleton.
-      options: static step options.
+      env: belts and device forces.
+      nominal_y: the step's nominal mid-stance position y_n (the station-
+        keeping integral S accumulates ``y - y_n``).
+      config: static configuration (numerics, ``physical_second_half``).
 
     Returns:
       ``(next_state (5,), StepOut)``. A fallen step's outputs are not
       meaningful; its ``fallen`` flag is set.
     """
     theta, omega, y, S, v_sw = (state[i] for i in range(5))
+    schedule = env.schedule
     belt_p, belt_h = (0, 1) if step_odd else (1, 0)
-    vp0 = sch.speed(schedule, t0, belt_p)
-    theta_e, P = controller.controls(state, nominals, vp0, gains, velocity_noise)
+    theta_e, P = controls
 
     # First half: single support until the leg reaches theta_e.
-    h1 = halfstep.half_step(theta, omega, t0, theta_e, belt_p, schedule, exo, options.quad)
+    h1 = halfstep.half_step(theta, omega, t0, theta_e, belt_p, schedule, env.forces, config)
     tE, omega_e, y_e = h1.t, h1.omega, y + h1.dy
     T1 = tE - t0
 
@@ -95,14 +95,14 @@ def step(state, nominals, t0, step_odd: bool, gains, velocity_noise, schedule: s
     D = 2.0 * se
 
     # Second half: new stance leg from -theta_e to mid-stance.
-    belt_2 = belt_h if options.physical_second_half else belt_p
+    belt_2 = belt_h if config.physical_second_half else belt_p
     y_hs = y_e + D
     h2 = halfstep.half_step(-theta_e, jnp.sqrt(jnp.sum(v_ahs ** 2)), tE, jnp.zeros_like(theta_e),
-                            belt_2, schedule, exo, options.quad)
+                            belt_2, schedule, env.forces, config)
     tM, omega_m, y_m = h2.t, h2.omega, y_hs + h2.dy
     T2 = tM - tE
 
-    S_new = S + (y_m - nominals[3])
+    S_new = S + (y_m - nominal_y)
     v_AC = (y_hs - y) / T1
     v_BD = (y_m - y_e) / T2
     C1 = swing_cost(T1, v_sw, v_AC)

@@ -4,6 +4,7 @@ import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")   # strict numerics
 
 from locad_jax import reference  # noqa: E402
 

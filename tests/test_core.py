@@ -7,20 +7,29 @@ import pytest
 
 import locad_jax as lj
 from locad_jax import constants as C
-from locad_jax import halfstep, noise as nm, strides, walker
+from locad_jax import controller, noise as nm, schedule as sch, sensing, strides, walker
 from locad_jax.params import as_arrays
 
 SPLIT = lj.make_schedule([[0, -0.375, -0.375], [20, -0.375, -0.375], [30, -0.5, -0.25],
                           [1e4, -0.5, -0.25]])
-QUAD = halfstep.Quadrature(segments=halfstep.segments_for(SPLIT, exo=False))
-CFG = lj.Config(n_strides=40, quad=QUAD)
+CFG = lj.Config(n_strides=40)
 TIED = lj.make_schedule([[0, -0.35, -0.35]])
+STEP_CFG = lj.resolve(lj.Config(), SPLIT, lj.Params())
+
+
+def controlled_step(s, nom, t, odd, schedule=SPLIT, config=STEP_CFG, gains=C.GAINS):
+    """Controller then plant for one step, no sensory noise or devices."""
+    v = sch.speed(schedule, t, 0 if odd else 1)
+    u = controller.controls(sensing.Observation(s, s[1], s[1] + v), nom, jnp.asarray(gains))
+    return walker.step(s, u, t, odd, walker.Environment(schedule), nom[3], config)
 
 
 def _close(a, b, name):
-    """Equal up to the last bits of vectorised arithmetic; the gradient comes
-    from a nearly collinear least-squares fit that amplifies those ~1e4 times."""
-    rtol, atol = (1e-7, 1e-9) if name in ("grad", "memory_cos") else (1e-12, 1e-13)
+    """Equal up to the last bits of arithmetic compiled differently; the gradient
+    comes from a nearly collinear least-squares fit and the memory slopes from
+    forward differences with step 1e-4, which amplify those ~1e4 times."""
+    loose = ("grad", "memory_cos", "memory_M", "memory_e")
+    rtol, atol = (1e-7, 1e-9) if name in loose else (1e-12, 1e-13)
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=atol, err_msg=name)
 
 
@@ -30,7 +39,8 @@ def test_tied_default_walk_is_periodic_and_symmetric():
     pa = as_arrays(lj.Params())
     s = jnp.asarray(C.INITIAL_STATE)
     p = jnp.asarray(C.DEFAULT_P)
-    walk = jax.jit(lambda s, t: strides.walk(s, p, t, pa, jnp.zeros(2), TIED, lj.Config(quad=QUAD)))
+    cfg = lj.resolve(lj.Config(), TIED, lj.Params())
+    walk = jax.jit(lambda s, t: strides.walk(s, p, t, pa, jnp.zeros(2), TIED, cfg))
     t = jnp.asarray(0.0)
     thetas = []
     for _ in range(5):
@@ -44,13 +54,11 @@ def test_tied_default_walk_is_periodic_and_symmetric():
 
 
 def test_step_energy_terms_are_nonnegative_and_add_up():
-    gains = jnp.asarray(C.GAINS)
     nom = jnp.concatenate([jnp.asarray(C.DEFAULT_P[:3]), jnp.zeros(2)])
     rng = np.random.default_rng(1)
     for _ in range(5):
         s = jnp.asarray(C.INITIAL_STATE + rng.normal(0, 0.01, 5) * [0, 1, 1, 1, 1])
-        _, o = walker.step(s, nom, jnp.asarray(25.0), True, gains, 0.0, SPLIT, lj.NO_EXO,
-                           walker.StepOptions(quad=QUAD))
+        _, o = controlled_step(s, nom, jnp.asarray(25.0), True)
         assert not bool(o.fallen)
         assert float(o.work_pushoff) >= 0 and float(o.work_heelstrike) >= 0
         assert float(o.swing_cost) > 0
@@ -61,18 +69,17 @@ def test_step_energy_terms_are_nonnegative_and_add_up():
 
 
 def test_physical_second_half_option_differs_only_on_split_belts():
-    gains = jnp.asarray(C.GAINS)
     nom = jnp.concatenate([jnp.asarray(C.DEFAULT_P[:3]), jnp.zeros(2)])
     s = jnp.asarray(C.INITIAL_STATE)
     out = {}
     for phys in (False, True):
-        opts = walker.StepOptions(quad=QUAD, physical_second_half=phys)
-        out[phys] = [walker.step(s, nom, jnp.asarray(5.0), False, gains, 0.0, sch, lj.NO_EXO, opts)[0]
-                     for sch in (TIED, SPLIT)]
+        cfg = STEP_CFG.replace(physical_second_half=phys)
+        out[phys] = [controlled_step(s, nom, jnp.asarray(5.0), False, schedule, cfg)[0]
+                     for schedule in (TIED, SPLIT)]
     np.testing.assert_allclose(out[False][0], out[True][0], atol=1e-14)
     # Even step at t=5 on SPLIT is still tied; at 40 the belts differ.
-    s40 = {phys: walker.step(s, nom, jnp.asarray(40.0), False, gains, 0.0, SPLIT, lj.NO_EXO,
-                             walker.StepOptions(quad=QUAD, physical_second_half=phys))[0]
+    s40 = {phys: controlled_step(s, nom, jnp.asarray(40.0), False, SPLIT,
+                                 STEP_CFG.replace(physical_second_half=phys))[0]
            for phys in (False, True)}
     assert abs(float(s40[False][2] - s40[True][2])) > 1e-3
 
@@ -109,8 +116,9 @@ def test_scan_equals_python_loop():
     res = lj.simulate(key, lj.Params(), SPLIT, CFG)
     pa = as_arrays(lj.Params())
     p0 = jnp.asarray(C.DEFAULT_P)
-    step = jax.jit(lambda c, z: strides.stride(c, z, pa, SPLIT, p0, CFG))
-    carry = strides.init_carry(SPLIT, CFG)
+    cfg = lj.resolve(CFG, SPLIT, lj.Params())
+    step = jax.jit(lambda c, z: strides.stride(c, z, pa, SPLIT, p0, cfg))
+    carry = strides.init_carry(SPLIT, cfg)
     for i in range(CFG.n_strides):
         carry, rec = step(carry, nm.draw(key, i))
         for k in ("p_good", "J", "grad", "memory_M", "state"):
@@ -121,7 +129,7 @@ def test_scan_equals_python_loop():
 def test_chunked_run_equals_whole_run():
     key = lj.participant_keys(9, 1)[0]
     whole = lj.simulate(key, lj.Params(), SPLIT, CFG)
-    half = lj.Config(n_strides=20, quad=QUAD)
+    half = lj.Config(n_strides=20)
     a = lj.simulate(key, lj.Params(), SPLIT, half)
     b = lj.simulate(key, lj.Params(), SPLIT, half, carry=a.carry)
     for k in whole.records:
@@ -132,7 +140,7 @@ def test_chunked_run_equals_whole_run():
 def test_record_every_and_fields():
     key = lj.participant_keys(4, 1)[0]
     full = lj.simulate(key, lj.Params(), SPLIT, CFG)
-    sparse_cfg = lj.Config(n_strides=40, quad=QUAD, record=("J", "p_good"), record_every=7)
+    sparse_cfg = lj.Config(n_strides=40, record=("J", "p_good"), record_every=7)
     sparse = lj.simulate(key, lj.Params(), SPLIT, sparse_cfg)
     assert set(sparse.records) == {"J", "p_good"}
     np.testing.assert_array_equal(np.asarray(sparse.stride), np.arange(0, 40, 7))
@@ -162,13 +170,11 @@ def test_fall_is_flagged_frozen_and_isolated():
 # --- differentiability ------------------------------------------------------
 
 def test_grad_through_a_step_matches_finite_difference():
-    gains = jnp.asarray(C.GAINS)
     s = jnp.asarray(C.INITIAL_STATE)
 
     def energy(P_n):
         nom = jnp.stack([C.DEFAULT_P[0], C.DEFAULT_P[1], P_n, 0.0, 0.0])
-        return walker.step(s, nom, jnp.asarray(25.0), True, gains, 0.0, SPLIT, lj.NO_EXO,
-                           walker.StepOptions(quad=QUAD))[1].energy
+        return controlled_step(s, nom, jnp.asarray(25.0), True)[1].energy
 
     g = float(jax.grad(energy)(C.DEFAULT_P[2]))
     h = 1e-6
@@ -218,7 +224,7 @@ def test_grad_through_a_whole_adaptation():
     """jax.grad through simulate (40 strides, learner active) matches finite
     differences. Slow: XLA takes ~2 min to compile the reverse pass on 2 cores."""
     key = lj.participant_keys(2, 1)[0]
-    cfg = lj.Config(n_strides=40, quad=QUAD, record=("J",))
+    cfg = lj.Config(n_strides=40, record=("J",))
 
     def mean_cost(gain):
         return jnp.mean(lj.simulate(key, lj.Params(gain_scaling=gain), SPLIT, cfg).records["J"][-5:])

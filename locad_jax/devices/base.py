@@ -1,0 +1,42 @@
+"""The device protocol: what a device adds to the walker's stance.
+
+A device is registered by name (:data:`locad_jax.devices.REGISTRY`) as a
+:class:`Device`: its parameters are a group of the parameter tree
+(``Params.<field>``), it carries a state from step to step, and for each
+step it returns a *stance force*, a NamedTuple with
+
+* ``torque(theta)``: torque on the stance leg at leg angle ``theta`` (rad),
+  non-dimensional, while switched on;
+* ``potential(theta)``: its antiderivative in ``theta`` (the half step's
+  closed-form speed needs it);
+* ``kinks()``: (k,) angles where the torque is not smooth (the quadrature
+  splits there); k is static;
+* ``switch_on``: () time from which the force acts (an event of the half
+  step, like a belt-schedule knot).
+
+The half step handles any number of such forces with no special cases.
+"""
+
+from typing import Callable, NamedTuple
+
+
+class Device(NamedTuple):
+    """A registered device (static: hashable).
+
+    Attributes:
+      name: registry name (``Config.devices`` lists the ones in use).
+      field: the ``Params`` field holding its parameter group.
+      active: ``group -> bool`` on concrete values: whether the device acts
+        at all (an inactive device is left out of the computation).
+      init: ``(group, p_default (8,)) -> state`` at the start of a run.
+      stance: ``(group, state, theta_end) -> force`` for one step, given
+        the step's end-of-stance angle chosen by the controller.
+      update: ``(group, state, theta_end) -> state`` after the step.
+    """
+
+    name: str
+    field: str
+    active: Callable
+    init: Callable
+    stance: Callable
+    update: Callable

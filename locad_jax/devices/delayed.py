@@ -1,0 +1,47 @@
+"""The exoskeleton with an action-to-device delay (Supp. Fig. 7).
+
+The device computes its assistance from the previous step's state: at leg
+angle ``theta`` of step k it applies the torque the state-dependent
+exoskeleton would apply at the phase-matched angle of step k - 1,
+``tau(theta * theta_e[k-1] / theta_e[k])`` (phase = angle as a fraction of
+the step's end-of-stance angle). That is again a torque triangle, with its
+start angle and half-width scaled by ``theta_e[k] / theta_e[k-1]``; when the
+step length does not change it equals the undelayed device. Its state is
+the previous step's end-of-stance angle (rad), starting at the default
+controller's.
+"""
+
+from typing import Annotated, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import safe
+from ..spec import Spec
+from .base import Device
+from .exoskeleton import Triangle
+
+
+class DelayedExoskeleton(NamedTuple):
+    """Parameters of the delayed exoskeleton (magnitude 0: none)."""
+
+    magnitude: Annotated[float, Spec("peak torque a (negative resists)", "body weight x leg length")] = 0.0
+    half_width: Annotated[float, Spec("half-width w of the torque triangle", "rad", lo=1e-9)] = 0.1
+    start_angle: Annotated[float, Spec("leg angle q where the torque starts to rise", "rad")] = 0.1
+    start_time: Annotated[float, Spec("time t_on from which the torque acts", "sqrt(L/g)")] = 0.0
+
+
+def stance(dev: DelayedExoskeleton, prev_theta_end, theta_end) -> Triangle:
+    """Torque triangle of a step with end angle ``theta_end`` after one with ``prev_theta_end``."""
+    ok = (prev_theta_end > 0) & (theta_end > 0)
+    s = jnp.where(ok, safe.divide(theta_end, prev_theta_end), 1.0)
+    return Triangle(dev.magnitude, dev.half_width * s, dev.start_angle * s, dev.start_time)
+
+
+DEVICE = Device(
+    name="exo_delayed", field="exo_delayed",
+    active=lambda dev: bool(np.any(np.asarray(dev.magnitude) != 0)),
+    init=lambda dev, p_default: jnp.asarray(p_default[0]),
+    stance=stance,
+    update=lambda dev, prev_theta_end, theta_end: theta_end,
+)

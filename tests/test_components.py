@@ -1,0 +1,205 @@
+"""The core's components: numerics derived at the boundary, devices, objectives,
+the parameter tree, the delay device and the layer rule."""
+
+import ast
+import doctest
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locad_jax as lj
+from locad_jax import constants as C
+from locad_jax import devices, strides
+from locad_jax.devices import delayed
+from locad_jax.params import as_arrays
+
+TIED = lj.make_schedule([[0, -0.35, -0.35]])
+KEY = jax.random.key(0)
+QUIET = lj.Params(exploration=0.0, energy_noise_mult=0.0)   # deterministic strides
+
+
+# --- numerics derived and checked at the boundary ----------------------------
+
+def test_exoskeleton_acts_with_a_default_config():
+    """Formerly the torque was dropped unless the half step was told about it."""
+    exo = lj.Params(exo=lj.Exoskeleton(magnitude=0.2))
+    with_exo = lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2))
+    without = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=2))
+    t_with = np.asarray(with_exo.records["step_time"])
+    t_without = np.asarray(without.records["step_time"])
+    assert np.all(t_with < 1.72) and np.all(t_without > 1.83)   # assistance shortens steps
+    explicit = lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2, devices=("exo",)))
+    np.testing.assert_array_equal(explicit.records["step_time"], with_exo.records["step_time"])
+
+
+def test_config_that_cannot_represent_the_inputs_is_rejected():
+    exo = lj.Params(exo=lj.Exoskeleton(magnitude=0.2))
+    with pytest.raises(ValueError, match=r"devices=\(\).*'exo'"):
+        lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2, devices=()))
+    dense = lj.make_schedule([[0.0, -0.35, -0.35], [0.5, -0.36, -0.35], [1.0, -0.35, -0.35],
+                              [1.5, -0.36, -0.35], [2.0, -0.35, -0.35]])
+    need = lj.resolve(lj.Config(), dense, lj.Params()).segments
+    assert need == 1 + int(4.0 // 0.5) + 1
+    with pytest.raises(ValueError, match="segments=2.*need 10"):
+        lj.simulate(KEY, lj.Params(), dense, lj.Config(n_strides=2, segments=2))
+    with pytest.raises(ValueError, match="devices"):
+        lj.Config(devices=("nonsense",))
+    with pytest.raises(ValueError, match="objective"):
+        lj.Config(objective="nonsense")
+
+
+def test_noisy_belt_schedules_get_the_segments_they_need():
+    from locad_jax import experiments as ex
+    e = ex.get("abrupt-noisy")
+    keys = lj.participant_keys(0, 2)
+    params, schedule = e.population(keys)
+    cfg = lj.resolve(lj.Config(), schedule, params)
+    assert cfg.segments >= 3 and cfg.devices == ()
+
+
+# --- devices -------------------------------------------------------------------
+
+def test_delayed_exoskeleton_is_the_exoskeleton_at_the_phase_matched_angle():
+    dev = lj.DelayedExoskeleton(magnitude=0.2, half_width=0.1, start_angle=0.1)
+    exo = devices.exoskeleton.triangle(lj.Exoskeleton(magnitude=0.2, half_width=0.1,
+                                                      start_angle=0.1))
+    prev, now = jnp.asarray(0.30), jnp.asarray(0.33)
+    f = delayed.stance(dev, prev, now)
+    theta = jnp.linspace(-0.4, 0.4, 81)
+    np.testing.assert_allclose(f.torque(theta), exo.torque(theta * prev / now), atol=1e-15)
+    # Potential is the antiderivative of the torque (trapezoid check).
+    grid = jnp.linspace(0.0, 0.4, 4001)
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (f.torque(grid[1:]) + f.torque(grid[:-1]))
+                                                    * jnp.diff(grid))])
+    np.testing.assert_allclose(f.potential(grid) - f.potential(grid[0]), cum, atol=1e-7)
+    same = delayed.stance(dev, now, now)
+    np.testing.assert_array_equal(same.torque(theta), exo.torque(theta))
+
+
+def test_delay_device_runs_as_a_registered_device():
+    on = 0.0
+    exo = QUIET._replace(exo=lj.Exoskeleton(magnitude=0.2, start_time=on))
+    dly = QUIET._replace(exo_delayed=lj.DelayedExoskeleton(magnitude=0.2, start_time=on))
+    cfg = lj.Config(n_strides=12)
+    a = lj.simulate(KEY, exo, TIED, cfg)
+    b = lj.simulate(KEY, dly, TIED, cfg)
+    assert lj.resolve(cfg, TIED, dly).devices == ("exo_delayed",)
+    # The first step starts at the nominal gait (theta_e = the device's initial
+    # memory), so it is identical; once the step length changes, the delay shows.
+    assert float(a.records["step_time"][0, 0]) == float(b.records["step_time"][0, 0])
+    diff = np.abs(np.asarray(a.records["theta_end"]) - np.asarray(b.records["theta_end"]))
+    assert diff[1:].max() > 1e-5
+    # Its state is the last step's end-of-stance angle.
+    np.testing.assert_allclose(float(b.carry.devices[0]), float(b.records["theta_end"][-1, 1]))
+    assert not bool(b.fallen)
+
+
+def test_device_registry_entries_follow_the_protocol():
+    for name, d in devices.REGISTRY.items():
+        assert d.name == name and d.field in lj.Params._fields
+        group = getattr(lj.Params(), d.field)
+        assert d.active(group) is False
+        st = d.init(group, jnp.asarray(C.DEFAULT_P))
+        force = d.stance(group, st, jnp.asarray(0.33))
+        for method in ("torque", "potential", "kinks"):
+            assert callable(getattr(force, method))
+        assert np.shape(force.switch_on) == ()
+        d.update(group, st, jnp.asarray(0.33))
+
+
+# --- objectives and the parameter tree ------------------------------------------
+
+def test_objective_registry_matches_the_weighting():
+    cfg = lj.Config(n_strides=6)
+    for name, lam in (("energy", 1.0), ("symmetry", 0.0)):
+        a = lj.simulate(KEY, lj.Params(lambda_energy=lam), TIED, cfg)
+        b = lj.simulate(KEY, lj.Params(), TIED, cfg.replace(objective=name))
+        np.testing.assert_allclose(a.records["J"], b.records["J"], rtol=1e-13, atol=1e-16)
+
+
+def test_parameter_tree_names_shapes_and_ranges():
+    specs = lj.specs()
+    assert {"learning_rate", "gains", "exo.magnitude", "exo_delayed.start_time"} <= set(specs)
+    assert specs["gains"].spec.shape == (2, 4)
+    assert specs["memory_rate"].spec.hi == 1.0 and specs["learning_rate"].spec.unit
+    assert all(leaf.spec.doc for leaf in specs.values())
+    p = lj.replace_params(lj.Params(), **{"exo.magnitude": 0.3, "learning_rate": 2e-4})
+    assert p.exo.magnitude == 0.3 and p.learning_rate == 2e-4
+    with pytest.raises(ValueError, match="'gains': expected shape"):
+        lj.simulate(KEY, lj.Params(gains=np.ones(4)), TIED, lj.Config(n_strides=2))
+    with pytest.raises(ValueError, match=r"exo_delayed\.half_width"):
+        lj.simulate(KEY, lj.Params(exo_delayed=lj.DelayedExoskeleton(half_width=0.0)), TIED,
+                    lj.Config(n_strides=2))
+
+
+def test_gains_are_a_parameter():
+    cfg = lj.Config(n_strides=4)
+    a = lj.simulate(KEY, lj.Params(gain_scaling=0.5), TIED, cfg)
+    b = lj.simulate(KEY, lj.Params(gains=0.5 * C.GAINS), TIED, cfg)
+    np.testing.assert_array_equal(a.records["theta_end"], b.records["theta_end"])
+    keys = lj.participant_keys(0, 2)
+    pop = lj.simulate_population(keys, lj.Params(gains=np.stack([C.GAINS, 0.5 * C.GAINS])),
+                                 TIED, cfg)
+    one = lj.simulate(keys[1], lj.Params(gains=0.5 * C.GAINS), TIED, cfg)
+    np.testing.assert_allclose(pop.records["theta_end"][1], one.records["theta_end"], rtol=1e-12)
+
+
+def test_component_states_in_the_carry():
+    cfg = lj.resolve(lj.Config(n_strides=3), TIED, lj.Params())
+    c = strides.init_carry(TIED, cfg)
+    assert c.learner.window.x.shape == (30, 4) and c.learner.window.p.shape == (30, 8)
+    assert c.memory.M.shape == (8, 2) and c.devices == () and c.sensing == ()
+    res = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=3))
+    np.testing.assert_array_equal(res.carry.learner.window.J[:3], res.records["J"])
+
+
+# --- the layer rule and the docstring example ----------------------------------
+
+MODEL = ("config", "constants", "controller", "halfstep", "learner", "memory", "noise",
+         "objective", "params", "safe", "schedule", "sensing", "simulate", "spec", "strides",
+         "walker", "devices/__init__", "devices/base", "devices/exoskeleton", "devices/delayed")
+WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
+            "protocols", "reference", "bench", "measures", "pandas", "matplotlib", "tqdm"}
+
+
+def test_model_layer_imports_no_workflow_module():
+    root = os.path.join(os.path.dirname(lj.__file__))
+    for mod in MODEL:
+        tree = ast.parse(open(os.path.join(root, mod + ".py")).read())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] + [a.name for a in node.names]
+            for n in names:
+                parts = set(n.replace("locad_jax.", "").split("."))
+                assert not parts & WORKFLOW, f"{mod} imports {n}"
+
+
+def test_import_locad_jax_leaves_out_pandas_matplotlib_tqdm():
+    code = ("import sys, locad_jax; bad = [m for m in ('pandas', 'matplotlib', 'tqdm') "
+            "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_simulate_docstring_example_runs():
+    res = doctest.testmod(sys.modules["locad_jax.simulate"], optionflags=doctest.ELLIPSIS)
+    assert res.attempted >= 1 and res.failed == 0
+
+
+def test_walk_from_components_equals_walk():
+    cfg = lj.resolve(lj.Config(), TIED, lj.Params())
+    pa = as_arrays(lj.Params())
+    s, p = jnp.asarray(C.INITIAL_STATE), jnp.asarray(C.DEFAULT_P)
+    s1, o1 = strides.walk(s, p, jnp.asarray(0.0), pa, jnp.zeros(2), TIED, cfg)
+    s2, o2, _, _ = strides.walk_components(s, p, jnp.asarray(0.0), pa, jnp.zeros(2), TIED, cfg,
+                                           (), ())
+    np.testing.assert_array_equal(s1, s2)
+    np.testing.assert_array_equal(o1.step_time, o2.step_time)

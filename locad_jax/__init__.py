@@ -3,34 +3,52 @@
 Seethapathi, Clark & Srinivasan (2024), "Exploration-based learning of a
 stabilizing controller predicts locomotor adaptation", Nat. Commun.
 
-The model layer (this namespace) imports no pandas, matplotlib or tqdm;
-the workflow layer (runner, sweep, table, plots, cli, ``locad_jax.analysis``)
-is imported on demand. Importing the package enables float64
-(``jax_enable_x64``).
+The public names below are the model layer; they are imported on first use
+(PEP 562), so that ``locad experiments`` and ``locad --help`` start without
+JAX. The model layer imports no pandas, matplotlib or tqdm; the workflow
+layer (``runner``, ``sweep``, ``table``, ``plots``, ``cli``,
+``locad_jax.analysis``) is imported on demand. Importing the package
+enables float64 (``jax_enable_x64``) for the process.
 """
 
-import jax
+import importlib
+import os
+import sys
 
-jax.config.update("jax_enable_x64", True)
-
-from . import constants, devices, objective, sensing  # noqa: E402
-from .config import RECORD_FIELDS, Config, resolve  # noqa: E402
-from .controller import Controls  # noqa: E402
-from .devices import NO_EXO, DelayedExoskeleton, Exoskeleton  # noqa: E402
-from .noise import Noise  # noqa: E402
-from .params import Params, flat_params, replace_params, specs  # noqa: E402
-from .schedule import BeltSchedule, make_schedule, pad_schedule  # noqa: E402
-from .simulate import (  # noqa: E402
-    SimResult, init_population_carry, participant_keys, simulate, simulate_population)
-from .strides import Carry, init_carry, stride, walk  # noqa: E402
-from .walker import Environment, StepOut, step  # noqa: E402
+if "jax" in sys.modules:
+    sys.modules["jax"].config.update("jax_enable_x64", True)
+else:
+    os.environ["JAX_ENABLE_X64"] = "1"   # read by JAX when it is first imported
 
 __version__ = "0.2.0"
 
-__all__ = [
-    "BeltSchedule", "Carry", "Config", "Controls", "DelayedExoskeleton", "Environment",
-    "Exoskeleton", "NO_EXO", "Noise", "Params", "RECORD_FIELDS", "SimResult", "StepOut",
-    "constants", "devices", "flat_params", "init_carry", "init_population_carry",
-    "make_schedule", "objective", "pad_schedule", "participant_keys", "replace_params",
-    "resolve", "sensing", "simulate", "simulate_population", "specs", "step", "stride", "walk",
-]
+#: Public name -> submodule defining it (None: the submodule itself).
+_PUBLIC = {
+    "constants": None, "devices": None, "objective": None, "sensing": None,
+    "Config": "config", "RECORD_FIELDS": "config", "resolve": "config",
+    "Controls": "controller",
+    "DelayedExoskeleton": "devices", "Exoskeleton": "devices", "NO_EXO": "devices",
+    "Noise": "noise",
+    "Params": "params", "flat_params": "params", "replace_params": "params", "specs": "params",
+    "BeltSchedule": "schedule", "make_schedule": "schedule", "pad_schedule": "schedule",
+    "SimResult": "simulation", "init_population_carry": "simulation",
+    "participant_keys": "simulation", "simulate": "simulation",
+    "simulate_population": "simulation",
+    "Carry": "strides", "init_carry": "strides", "stride": "strides", "walk": "strides",
+    "Environment": "walker", "StepOut": "walker", "step": "walker",
+}
+
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'locad_jax' has no attribute {name!r}")
+    module = importlib.import_module(f".{_PUBLIC[name] or name}", __name__)
+    value = module if _PUBLIC[name] is None else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_PUBLIC))

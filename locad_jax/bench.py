@@ -23,7 +23,7 @@ import jax
 from .config import Config
 from .params import Params
 from .protocols import CLASSIC_SPLIT_BELT
-from .simulate import participant_keys, simulate_population
+from .simulation import participant_keys, simulate_population
 
 
 _COMPILE_S = []

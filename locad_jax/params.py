@@ -32,7 +32,7 @@ class Params(NamedTuple):
     trust_region: Annotated[float, Spec("trust-region radius, as a multiple of sigma sqrt(8)", "", lo=0.0)] = 0.25
     energy_noise_mult: Annotated[float, Spec("multiplicative sensory noise on the cost and the context", "fraction", lo=0.0)] = 1e-4
     energy_noise_add: Annotated[float, Spec("additive sensory noise on the cost", "cost units", lo=0.0)] = 0.0
-    velocity_noise: Annotated[float, Spec("sensory noise on the sensed stance speed", "sqrt(gL)/L (rad per time unit)", lo=0.0)] = 0.0
+    velocity_noise: Annotated[float, Spec("sensory noise on the sensed stance speed", "rad per time unit sqrt(L/g)", lo=0.0)] = 0.0
     lambda_energy: Annotated[float, Spec("objective weight of energy (1: energy only, 0: symmetry only)", "", 0.0, 1.0)] = 0.75
     nominal_energy: Annotated[float, Spec("J0, the memory's cost at the anchor context", "cost units")] = C.NOMINAL_ENERGY
     gain_scaling: Annotated[float, Spec("factor on all feedback gains", "", lo=0.0)] = 1.0
@@ -96,3 +96,17 @@ def batch_axes(params: Params) -> Params:
     axes = [0 if np.ndim(x) > len(leaf.spec.shape) else None
             for x, leaf in zip(flat, sp.leaves(params))]
     return jax.tree_util.tree_unflatten(treedef, axes)
+
+
+def describe() -> str:
+    """Text table of every parameter: name, default, allowed range, shape, unit, meaning."""
+    rows = [("name", "default", "range", "shape", "unit", "meaning")]
+    for name, leaf in specs().items():
+        v = np.asarray(leaf.value)
+        default = f"{float(v):g}" if v.ndim == 0 else f"array{v.shape}"
+        shape = "()" if not leaf.spec.shape else str(leaf.spec.shape)
+        rows.append((name, default, leaf.spec.range_text(), shape, leaf.spec.unit or "dimensionless",
+                     leaf.spec.doc))
+    widths = [max(len(r[j]) for r in rows) for j in range(5)]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5]
+                     for r in rows)

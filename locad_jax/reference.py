@@ -19,7 +19,7 @@ from . import constants as C
 from . import controller, devices, noise as noise_mod, schedule as sch, sensing, walker
 from .config import Config, resolve
 from .params import Params, replace_params
-from .simulate import simulate
+from .simulation import simulate
 
 ONESTEP_OUTPUTS = (
     "out_theta", "out_omega", "out_y", "out_S", "out_v_sw", "end_theta", "end_omega", "end_y",

@@ -15,7 +15,7 @@ import numpy as np
 from .experiments import Experiment
 from .config import Config, resolve
 from .params import Params, validate_params
-from .simulate import init_population_carry, participant_keys, simulate_population
+from .simulation import init_population_carry, participant_keys, simulate_population
 from .table import TABLE_RECORDS
 
 

@@ -13,7 +13,7 @@ composes the components in the release's order of operations:
 12.  memory formation                                    :mod:`memory`
 13.  next context, sensed at the stride's end            :mod:`memory`
 
-:mod:`locad_jax.simulate` scans it over strides.
+:mod:`locad_jax.simulation` scans it over strides.
 """
 
 from typing import NamedTuple

@@ -40,7 +40,7 @@ import pandas as pd
 from . import __version__, experiments, protocols, runner, writing
 from .params import PARAM_RANGES, flat_params
 from .schedule import BeltSchedule
-from .simulate import participant_keys
+from .simulation import participant_keys
 from .table import TABLE_RECORDS, population_table
 
 #: Sweepable names: every traced parameter, plus the belt-noise size (m/s).

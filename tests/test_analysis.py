@@ -3,7 +3,7 @@ import pandas as pd
 import pytest
 from scipy.optimize import curve_fit
 
-from analysis import fits, measures as am
+from locad_jax.analysis import fits, measures as am
 
 
 def _curves(rng, n=12, N=400):
@@ -77,7 +77,7 @@ def test_phase_matrix():
 def test_stats_against_scipy():
     from scipy import stats as ss
 
-    from analysis import stats
+    from locad_jax.analysis import stats
 
     rng = np.random.default_rng(3)
     a, b = rng.normal(1.0, 1.0, 12), rng.normal(0.2, 1.5, 14)
@@ -97,7 +97,7 @@ def test_stats_against_scipy():
 
 
 def test_small_end_to_end_report(tmp_path):
-    from analysis import report
+    from locad_jax.analysis import report
 
     rows = [r for r in report.ROWS if r.comparison.startswith("perturbation size")]
     table = report.run_report(str(tmp_path), participants=3, rows=rows, n_strides=400)

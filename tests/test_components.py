@@ -3,6 +3,7 @@ the parameter tree, the delay device and the layer rule."""
 
 import ast
 import doctest
+import importlib
 import os
 import subprocess
 import sys
@@ -161,7 +162,7 @@ def test_component_states_in_the_carry():
 # --- the layer rule and the docstring example ----------------------------------
 
 MODEL = ("config", "constants", "controller", "halfstep", "learner", "memory", "noise",
-         "objective", "params", "safe", "schedule", "sensing", "simulate", "spec", "strides",
+         "objective", "params", "safe", "schedule", "sensing", "simulation", "spec", "strides",
          "walker", "devices/__init__", "devices/base", "devices/exoskeleton", "devices/delayed")
 WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
             "protocols", "reference", "bench", "measures", "pandas", "matplotlib", "tqdm"}
@@ -190,7 +191,8 @@ def test_import_locad_jax_leaves_out_pandas_matplotlib_tqdm():
 
 
 def test_simulate_docstring_example_runs():
-    res = doctest.testmod(sys.modules["locad_jax.simulate"], optionflags=doctest.ELLIPSIS)
+    module = importlib.import_module("locad_jax.simulation")
+    res = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert res.attempted >= 1 and res.failed == 0
 
 
@@ -203,3 +205,13 @@ def test_walk_from_components_equals_walk():
                                            (), ())
     np.testing.assert_array_equal(s1, s2)
     np.testing.assert_array_equal(o1.step_time, o2.step_time)
+
+
+def test_analysis_and_sweeps_install_inside_the_package(tmp_path):
+    """No generic top-level ``analysis`` module: it is ``locad_jax.analysis``."""
+    code = ("import importlib.util as u, locad_jax.analysis.stats, locad_jax.sweeps as s; "
+            "assert u.find_spec('analysis') is None; "
+            "assert 'learning-rate' in s.names() and s.path('learning-rate').endswith('.toml')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert out.returncode == 0, out.stderr

@@ -6,7 +6,7 @@ import functools
 import numpy as np
 import pytest
 
-from analysis import measures as am
+from locad_jax.analysis import measures as am
 from locad_jax import experiments as ex
 from locad_jax import runner
 from locad_jax.table import population_table

@@ -16,10 +16,10 @@ from .base import Device
 class Exoskeleton(NamedTuple):
     """State-dependent exoskeleton parameters (magnitude 0: none)."""
 
-    magnitude: Annotated[float, Spec("peak torque a (negative resists)", "body weight x leg length")] = 0.0
+    magnitude: Annotated[float, Spec("peak torque a (negative resists)", "M g L (body weight x leg length)")] = 0.0
     half_width: Annotated[float, Spec("half-width w of the torque triangle", "rad", lo=1e-9)] = 0.1
     start_angle: Annotated[float, Spec("leg angle q where the torque starts to rise", "rad")] = 0.1
-    start_time: Annotated[float, Spec("time t_on from which the torque acts", "sqrt(L/g)")] = 0.0
+    start_time: Annotated[float, Spec("time t_on from which the torque acts", "time unit sqrt(L/g) (0.311 s)")] = 0.0
 
 
 NO_EXO = Exoskeleton()

@@ -110,3 +110,11 @@ def describe() -> str:
     widths = [max(len(r[j]) for r in rows) for j in range(5)]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5]
                      for r in rows)
+
+
+def broadcast(params: Params, n: int) -> Params:
+    """Params of a population of ``n``: every leaf (n,) + its declared shape."""
+    flat, treedef = jax.tree_util.tree_flatten(params)
+    out = [jnp.broadcast_to(jnp.asarray(x, jnp.float64), (n,) + leaf.spec.shape)
+           for x, leaf in zip(flat, sp.leaves(params))]
+    return jax.tree_util.tree_unflatten(treedef, out)

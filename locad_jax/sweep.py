@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__, experiments, protocols, runner, writing
-from .params import PARAM_RANGES, flat_params
+from .params import PARAM_RANGES, broadcast, flat_params
 from .schedule import BeltSchedule
 from .simulation import participant_keys
 from .table import TABLE_RECORDS, population_table
@@ -122,8 +122,7 @@ def _batch(exp, rows, keys_all, points):
     for g, js in groups.items():
         keys = keys_all[jnp.asarray(js)]
         params, sched = _point_params(exp, keys, points[g])
-        params = jax.tree_util.tree_map(
-            lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), (len(js),)), params)
+        params = broadcast(params, len(js))
         parts.append((keys, params, sched))
     keys = jnp.concatenate([k for k, _, _ in parts])
     params = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *[p for _, p, _ in parts])

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from . import constants as C
+from .objective import energy_rate
 
 CALORIMETRY_TAU_S = 44.0
 
@@ -35,6 +36,12 @@ def _asym(a, b):
     return (a - b) / (a + b)
 
 
+def relative_to_fast_belt(x, v_belt):
+    """An asymmetry in the belt-1-fast convention, made relative to the belt that is
+    actually faster (sign flipped where |v2| > |v1|; tied belts keep the sign)."""
+    return jnp.where(jnp.abs(v_belt[..., 1]) > jnp.abs(v_belt[..., 0]), -x, x)
+
+
 def step_length_asymmetry(theta_end, v_belt=None):
     """Step length asymmetry (eq. 9) per stride.
 
@@ -44,17 +51,13 @@ def step_length_asymmetry(theta_end, v_belt=None):
     """
     D = step_lengths(theta_end)
     sla = _asym(D[..., 1], D[..., 0])
-    if v_belt is None:
-        return sla
-    return jnp.where(jnp.abs(v_belt[..., 1]) > jnp.abs(v_belt[..., 0]), -sla, sla)
+    return sla if v_belt is None else relative_to_fast_belt(sla, v_belt)
 
 
 def step_time_asymmetry(stance_time, v_belt=None):
     """Step time asymmetry (eq. 9, stance on fast minus slow) per stride."""
     sta = _asym(stance_time[..., 0], stance_time[..., 1])
-    if v_belt is None:
-        return sta
-    return jnp.where(jnp.abs(v_belt[..., 1]) > jnp.abs(v_belt[..., 0]), -sta, sta)
+    return sta if v_belt is None else relative_to_fast_belt(sta, v_belt)
 
 
 def stride_frequency(stance_time):
@@ -108,7 +111,7 @@ def per_stride(records: dict, leg_length: float = C.LEG_LENGTH) -> dict:
     """
     th, vb, st = records["theta_end"], records["v_belt"], records["stance_time"]
     D = step_lengths(th)
-    rate = jnp.sum(records["step_energy"], -1) / jnp.sum(records["step_time"], -1)
+    rate = energy_rate(records["step_energy"], records["step_time"])
     unit = C.time_unit(leg_length)
     sta = step_time_asymmetry(st, vb)
     return {

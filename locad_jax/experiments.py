@@ -8,17 +8,17 @@ carries the release's run-type name as an alias. Users add their own in a
 TOML file (:func:`load_toml`).
 """
 
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
 try:
     import tomllib
 except ModuleNotFoundError:   # Python < 3.11
     import tomli as tomllib
-from typing import NamedTuple
-
-import jax
-import jax.numpy as jnp
 
 from . import protocols as pr
-from .params import Params, replace_params
 
 
 class Experiment(NamedTuple):
@@ -49,6 +49,8 @@ class Experiment(NamedTuple):
 
     def params(self, **overrides) -> Params:
         """Default parameters with this experiment's settings and ``overrides``."""
+        from .params import Params, replace_params
+
         return replace_params(replace_params(Params(), **self.settings), **overrides)
 
     def population(self, keys, **overrides):
@@ -57,6 +59,9 @@ class Experiment(NamedTuple):
         Per-participant draws (learning-rate spread, belt noise) use keys
         folded from the participant's key, apart from its simulation noise.
         """
+        import jax
+        import jax.numpy as jnp
+
         params = self.params(**overrides)
         if self.learning_rate_spread:
             z = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1_000_001)))(keys)

@@ -7,16 +7,17 @@ its own). Speeds are non-dimensional as the release writes them (belt 1
 first, negative) or m/s (``speeds_in="m/s"``). A phase of 0 s is a pure ramp
 (gradual protocols). Belt-noise recipes (paper Fig. 7) add noise to one
 stretch of the noiseless schedule, drawn from a JAX key per participant.
+JAX is imported only where a schedule is built, so that listing protocols
+and experiments stays fast.
 """
+
+from __future__ import annotations
 
 from typing import NamedTuple, Sequence
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from . import constants as C
-from .schedule import BeltSchedule, make_schedule
 
 
 class Phase(NamedTuple):
@@ -107,6 +108,8 @@ class Protocol(NamedTuple):
 
     def schedule(self, key=None) -> BeltSchedule:
         """The belt schedule; with belt noise, one realization drawn from ``key``."""
+        from .schedule import BeltSchedule, make_schedule
+
         if self.noise is None:
             return make_schedule(self.knots())
         if key is None:
@@ -143,6 +146,9 @@ def _noise_times(base: np.ndarray, recipe: BeltNoise, leg_length: float) -> np.n
 
 def noisy_knots(protocol: Protocol, key):
     """Belt-noise realization: ``(t (K,), v (K, 2))`` with a fixed K (vmappable over keys)."""
+    import jax
+    import jax.numpy as jnp
+
     rec = protocol.noise
     base = protocol.knots()
     L = protocol.leg_length
@@ -176,6 +182,10 @@ def noisy_knots(protocol: Protocol, key):
 
 def schedules(protocol: Protocol, keys) -> BeltSchedule:
     """One schedule per key: batched (P, K) for a noisy protocol, else shared."""
+    import jax
+
+    from .schedule import BeltSchedule
+
     if protocol.noise is None:
         return protocol.schedule()
     t, v = jax.vmap(lambda k: noisy_knots(protocol, k))(keys)

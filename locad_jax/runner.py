@@ -3,20 +3,28 @@
 The library behind ``locad run`` (and sweeps and reports): builds the
 population's parameters and schedules from the experiment, runs the scan in
 chunks (one compiled program; a chunk continues from the last one's carry)
-and returns the per-stride records as numpy arrays.
+and returns the per-stride records as numpy arrays. A participant's numbers
+are bitwise the same whatever the population size or chunking.
 """
 
 import time
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from . import halfstep
 from .experiments import Experiment
 from .params import Config, Params, validate_params
+from .schedule import BeltSchedule
 from .simulate import init_population_carry, participant_keys, simulate_population
 from .table import TABLE_RECORDS
+
+#: Rows per block: every population runs as blocks of this many rows, one compiled
+#: shape (batch shapes 8, 16 and 24 give last-bit differences on CPU; a fixed shape
+#: does not). 16 keeps small runs cheap; large ones lose ~40% throughput (README).
+BLOCK_ROWS = 16
 
 
 class PopulationRun(NamedTuple):
@@ -45,9 +53,25 @@ def config_for(exp_params: Params, schedule, n: int, record=TABLE_RECORDS, **kw)
     return Config(n_strides=n, quad=quad, record=record, **kw)
 
 
-def run_population(keys, params: Params, schedule, n_strides: int, record=TABLE_RECORDS,
-                   record_every: int = 1, progress: bool = False) -> PopulationRun:
-    """Simulate a population (one row per key) in chunks of strides.
+def block_index(n_rows: int) -> list:
+    """Rows of each block: (BLOCK_ROWS,) index arrays covering ``0 .. n_rows - 1`` in order,
+    the last block padded with copies of its first row."""
+    out = []
+    for a in range(0, n_rows, BLOCK_ROWS):
+        ix = np.arange(a, min(a + BLOCK_ROWS, n_rows))
+        out.append(np.concatenate([ix, np.full(BLOCK_ROWS - len(ix), a)]))
+    return out
+
+
+def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
+                   record=TABLE_RECORDS, record_every: int = 1,
+                   progress: bool = False) -> PopulationRun:
+    """Simulate a population (one row per key) in blocks of rows and chunks of strides.
+
+    Every block has :data:`BLOCK_ROWS` rows (the last padded with copies of a
+    real row, dropped afterwards) and every parameter is given per row, so
+    all populations run through one compiled program and a row's numbers are
+    bitwise the same whatever the population size or the rows around it.
 
     Args:
       keys: (P,) participant keys.
@@ -55,32 +79,46 @@ def run_population(keys, params: Params, schedule, n_strides: int, record=TABLE_
       schedule: one schedule or a batched (P, K) one.
       n_strides: strides to simulate.
       record, record_every: what to keep (see :class:`Config`).
-      progress: show a progress bar.
+      progress: show a progress bar (participant-strides; "compiling" until
+        the first block returns).
     """
-    n_rows = keys.shape[0]
-    validate_params(params, n_rows)
-    chunk = chunk_size(n_strides, record_every)
-    cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk))
-    carry = init_population_carry(schedule, cfg, n_rows)
-    recs, strides = [], []
-    t0 = time.perf_counter()
     from tqdm import tqdm
 
-    with tqdm(total=n_strides, unit="stride", disable=not progress, leave=False) as bar:
+    n_rows = keys.shape[0]
+    validate_params(params, n_rows)
+    per_row = jax.tree_util.tree_map(
+        lambda x: np.broadcast_to(np.asarray(x, np.float64), (n_rows,)), params)
+    batched = np.ndim(schedule.t) == 2
+    blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
+               BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
+              for ix in block_index(n_rows)]
+    chunk = chunk_size(n_strides, record_every)
+    cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk))
+    carries = [init_population_carry(s, cfg, BLOCK_ROWS) for _, _, s in blocks]
+    recs, strides = [[] for _ in blocks], []
+    t0 = time.perf_counter()
+    with tqdm(total=n_rows * n_strides, unit=" participant-strides", unit_scale=True,
+              desc="compiling", disable=not progress, leave=False) as bar:
         done = 0
         while done < n_strides:
             step = min(chunk, n_strides - done)
             if step != cfg.n_strides:
                 cfg = config_for(params, schedule, step, record, record_every=min(record_every, step))
-            res = simulate_population(keys, params, schedule, cfg, carry=carry)
-            carry = res.carry
-            recs.append(jax.device_get(res.records))
-            strides.append(np.asarray(res.stride[0]))
+            for b, (k, p, s) in enumerate(blocks):
+                res = simulate_population(k, p, s, cfg, carry=carries[b])
+                carries[b] = res.carry
+                recs[b].append(jax.device_get(res.records))
+                if b == 0:
+                    strides.append(np.asarray(res.stride[0]))
+                    bar.set_description("simulating")
+                bar.update(min(BLOCK_ROWS, n_rows - b * BLOCK_ROWS) * step)
             done += step
-            bar.update(step)
-    records = {k: np.concatenate([r[k] for r in recs], axis=1) for k in recs[0]}
-    return PopulationRun(records, np.concatenate(strides), params, np.asarray(carry.fallen),
-                         np.asarray(carry.fall_stride), time.perf_counter() - t0)
+    records = {k: np.concatenate([np.concatenate([r[k] for r in rb], axis=1) for rb in recs])[:n_rows]
+               for k in recs[0][0]}
+    fallen = np.concatenate([np.asarray(c.fallen) for c in carries])[:n_rows]
+    fall_stride = np.concatenate([np.asarray(c.fall_stride) for c in carries])[:n_rows]
+    return PopulationRun(records, np.concatenate(strides), params, fallen, fall_stride,
+                         time.perf_counter() - t0)
 
 
 def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None = None,
@@ -88,7 +126,7 @@ def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None
         record=TABLE_RECORDS) -> PopulationRun:
     """Simulate participants ``first .. first + participants - 1`` of ``exp``.
 
-    Participant j's numbers depend only on ``seed`` and j, not on the
+    Participant j's numbers depend only on ``seed`` and j, bitwise, not on the
     population size or chunking.
 
     Args:

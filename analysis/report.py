@@ -25,37 +25,46 @@ SLA = "step_length_asymmetry"
 
 
 class Measure(NamedTuple):
-    """A per-participant measure of one experiment's table."""
+    """A per-participant measure of one experiment's table, in one phase."""
 
     experiment: str
     label: str
     fn: Callable   # table -> (P,) values
+    phase: str
+    unit: str = "non-dim"
+
+    @property
+    def group(self) -> str:
+        """The group's name: condition (experiment) and phase."""
+        return f"{self.experiment}, {self.phase}"
 
 
 def transient(exp, phase, label=None):
     return Measure(exp, label or f"initial SLA magnitude in {phase}",
-                   lambda df: np.abs(am.initial_transient(am.phase_matrix(df, phase, SLA)[0])))
+                   lambda df: np.abs(am.initial_transient(am.phase_matrix(df, phase, SLA)[0])),
+                   phase)
 
 
 def early(exp, phase):
     return Measure(exp, f"early change of SLA in {phase}",
-                   lambda df: am.early_change(am.phase_matrix(df, phase, SLA)[0]))
+                   lambda df: am.early_change(am.phase_matrix(df, phase, SLA)[0]), phase)
 
 
 def tau(exp, phase, skip=5):
-    return Measure(exp, f"time constant (strides) in {phase}",
-                   lambda df: am.time_constant(am.phase_matrix(df, phase, SLA)[0], skip=skip))
+    return Measure(exp, f"time constant in {phase}",
+                   lambda df: am.time_constant(am.phase_matrix(df, phase, SLA)[0], skip=skip),
+                   phase, "strides")
 
 
 def plateau(exp, phase):
     return Measure(exp, f"final SLA in {phase}",
-                   lambda df: am.plateau(am.phase_matrix(df, phase, SLA)[0]))
+                   lambda df: am.plateau(am.phase_matrix(df, phase, SLA)[0]), phase)
 
 
 def after_effect(exp, post="post-adaptation", base="baseline"):
     return Measure(exp, "after-effect (SLA, first 8 strides tied)",
                    lambda df: am.after_effect(am.phase_matrix(df, post, SLA)[0],
-                                              am.phase_matrix(df, base, SLA)[0]))
+                                              am.phase_matrix(df, base, SLA)[0]), post)
 
 
 class Row(NamedTuple):
@@ -146,9 +155,9 @@ def table_s1(tables: dict, rows=ROWS) -> pd.DataFrame:
         found = direction(c)
         values[row.comparison] = (a, b)
         recs.append({
-            "comparison": row.comparison, "figure": row.figure, "measure": row.a.label,
-            "group_a": f"{row.a.experiment}", "group_b": f"{row.b.experiment}"
-            + ("" if row.a.label == row.b.label else f" ({row.b.label})"),
+            "comparison": row.comparison, "figure": row.figure,
+            "measure": f"{row.a.label} ({row.a.unit})", "group_a": row.a.group,
+            "group_b": row.b.group + ("" if row.a.label == row.b.label else f" ({row.b.label})"),
             "n_a": int(np.isfinite(a).sum()), "n_b": int(np.isfinite(b).sum()),
             "mean_a": c.mean_a, "mean_b": c.mean_b, "test": c.test, "statistic": c.statistic,
             "df": c.df, "p_value": c.p_value, "effect_size": c.effect_size,
@@ -159,7 +168,11 @@ def table_s1(tables: dict, rows=ROWS) -> pd.DataFrame:
 
 
 def box_plots(values: dict, table: pd.DataFrame, path: str):
-    """One panel per comparison: the two groups' values, boxes and points."""
+    """One panel per comparison: the two groups' values (boxes and points), titled with
+    the whole comparison, groups named by condition and phase, the measure and unit on
+    the y axis."""
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,16 +181,19 @@ def box_plots(values: dict, table: pd.DataFrame, path: str):
     n = len(values)
     cols = 4
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.0 * rows), squeeze=False)
     for ax, (name, (a, b)), (_, r) in zip(axes.flat, values.items(), table.iterrows()):
         data = [np.asarray(a)[np.isfinite(a)], np.asarray(b)[np.isfinite(b)]]
         ax.boxplot(data, widths=0.5)
         for j, d in enumerate(data):
             ax.plot(np.full(len(d), j + 1) + np.linspace(-0.08, 0.08, len(d)), d, "o",
                     color="C3", alpha=0.5, ms=3)
-        ax.set_xticks([1, 2], ["a: " + r.group_a[:22], "b: " + r.group_b.split(" (")[0][:22]],
+        groups = [r.group_a, r.group_b.split(" (")[0]]
+        ax.set_xticks([1, 2], [textwrap.fill(f"{k}: {g}", 24) for k, g in zip("ab", groups)],
                       fontsize=7)
-        ax.set_title(f"{name[:48]}\n{r.test}, p={r.p_value:.3g}", fontsize=7)
+        ax.set_ylabel(textwrap.fill(r.measure, 34), fontsize=7)
+        ax.set_title(textwrap.fill(f"{name} ({r.figure})", 44) + f"\n{r.test}, p={r.p_value:.3g}"
+                     f"; paper: {r.paper_direction}", fontsize=7)
         ax.tick_params(labelsize=7)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")

@@ -36,36 +36,71 @@ def point_measures(df: pd.DataFrame, adapt="adaptation", post="post-adaptation",
     return pd.DataFrame(out)
 
 
-def figures(df: pd.DataFrame, out: str, **phases) -> list:
-    """Write one PNG per swept parameter into ``out``; returns their paths."""
+_MEASURES = {   # column: (axis label, what makes it undefined)
+    "final_asymmetry": ("final step length asymmetry\n(last 10 strides of {adapt}, non-dim)",
+                        "no '{adapt}' phase"),
+    "after_effect": ("after-effect, step length asymmetry\n(first 2 of {post} - {base}, "
+                     "non-dim)", "no '{post}' or '{base}' phase"),
+    "energy_reduction": ("energy reduction during {adapt}\n(fraction of its first 5 strides)",
+                         "no '{adapt}' phase"),
+}
+
+
+def _x_axis(ax, vals):
+    """Log axis (symlog when 0 is a value) for values spanning decades; ticks at the values."""
+    pos = vals[vals > 0]
+    if len(pos) and pos.max() / pos.min() > 20 and vals.min() >= 0:
+        if vals.min() > 0:
+            ax.set_xscale("log")
+        else:
+            ax.set_xscale("symlog", linthresh=pos.min())
+    ax.set_xticks(vals, [f"{v:g}" for v in vals], rotation=45, fontsize=7)
+    ax.minorticks_off()
+
+
+def figures(df: pd.DataFrame, out: str, title: str = "sweep", adapt="adaptation",
+            post="post-adaptation", base="baseline") -> list:
+    """Write one PNG per swept parameter into ``out``; returns their paths.
+
+    Medians and interquartile bands over participants of each measure (panels
+    say so where a measure is undefined for the experiment's phases) and the
+    fall rate, against the parameter.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    m = point_measures(df, **phases)
-    grid = [c for c in m.columns if c not in ("point", "participant", "final_asymmetry",
-                                              "after_effect", "energy_reduction", "fallen")]
+    names = dict(adapt=adapt, post=post, base=base)
+    m = point_measures(df, adapt, post, base)
+    grid = [c for c in m.columns if c not in ("point", "participant", "fallen", *_MEASURES)]
     paths = []
     for x in grid:
         if m[x].nunique() < 2:
             continue
-        fig, axes = plt.subplots(1, 4, figsize=(15, 3.2))
-        for ax, col in zip(axes[:3], ["final_asymmetry", "after_effect", "energy_reduction"]):
-            q = m.groupby(x)[col].quantile([0.25, 0.5, 0.75]).unstack()
-            ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.3, lw=0)
-            ax.plot(q.index, q[0.5], "o-", ms=3)
-            ax.set_xlabel(x)
-            ax.set_ylabel(col.replace("_", " "))
+        vals = np.unique(m[x].to_numpy(float))
+        fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
+        for ax, (col, (label, undefined)) in zip(axes[:3], _MEASURES.items()):
+            ax.set_ylabel(label.format(**names), fontsize=8)
+            if m[col].isna().all():
+                ax.text(0.5, 0.5, "undefined for this experiment:\n" + undefined.format(**names),
+                        transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
+            else:
+                q = m.groupby(x)[col].quantile([0.25, 0.5, 0.75]).unstack()
+                ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.3, lw=0)
+                ax.plot(q.index, q[0.5], "o-", ms=3)
         rate = m.groupby(x)["fallen"].mean()
         axes[3].plot(rate.index, rate.values, "o-", color="C3", ms=3)
-        axes[3].set_xlabel(x)
-        axes[3].set_ylabel("fall rate")
+        axes[3].set_ylabel("fall rate (fraction of participants)", fontsize=8)
         axes[3].set_ylim(-0.05, 1.05)
-        vals = m[x].to_numpy(float)
-        if vals.min() > 0 and vals.max() / vals.min() > 20:
-            for ax in axes:
-                ax.set_xscale("log")
+        for ax in axes:
+            ax.set_xlabel(x)
+            _x_axis(ax, vals)
+            ax.tick_params(axis="y", labelsize=7)
+        n = m.groupby(x).size().iloc[0]
+        fig.suptitle(f"{title}: measures against {x} (median and interquartile range over "
+                     f"{n} participants per point; strides after a fall are left out of "
+                     "the measures)", fontsize=9)
         fig.tight_layout()
         path = os.path.join(out, f"sensitivity_{x}.png")
         writing.save_figure(fig, path)

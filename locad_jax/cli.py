@@ -3,34 +3,48 @@
     locad experiments
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--set NAME=VALUE ...] [--out DIR]
-    locad sweep SPEC.toml [--out DIR]
+    locad run --from RUN.json [--out DIR]
+    locad sweep SPEC.toml [--out DIR] [--chunk-rows N]
     locad report [--participants N] [--seed S] [--out DIR]
 
-The command is thin: parse, build the experiment, call :mod:`runner`, write
-the table, run record and figure atomically.
+The command is thin: check the input and the output folder, build the
+experiment, call :mod:`runner`, write the table, run record and figure
+atomically. Bad input gives one line (``locad: error: ...``, exit 2) before
+anything runs; Ctrl-C gives one line (exit 130). JAX, pandas and matplotlib
+are imported only by the commands that simulate, so ``locad experiments`` and
+``locad --help`` start at once. JAX's persistent compilation cache is on
+(``$XDG_CACHE_HOME/locad_jax/jax``, else ``~/.cache/locad_jax/jax``) unless
+``--no-compile-cache`` or ``LOCAD_NO_COMPILE_CACHE=1``.
 """
 
 import argparse
 import datetime
+import json
 import os
+import shlex
 import sys
 
-import numpy as np
+from . import __version__
 
-from . import __version__, experiments, plots, runner, writing
-from .params import PARAM_RANGES, flat_params
-from .table import population_table
+DEFAULT_PARTICIPANTS = 8
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, with a line saying what was kept and how to go on."""
 
 
 def parse_sets(items) -> dict:
     """``["NAME=VALUE", ...]`` to a dict of floats (ValueError names the bad item)."""
+    from .params import PARAM_RANGES
+
     out = {}
     for item in items or []:
         if "=" not in item:
             raise ValueError(f"--set {item!r}: expected NAME=VALUE")
         name, value = (x.strip() for x in item.split("=", 1))
         if name not in PARAM_RANGES:
-            raise ValueError(f"--set {name}: unknown parameter; known: {', '.join(PARAM_RANGES)}")
+            raise ValueError(f"--set {name}: unknown parameter (`locad params` lists them); "
+                             f"known: {', '.join(PARAM_RANGES)}")
         try:
             out[name] = float(value)
         except ValueError:
@@ -38,16 +52,62 @@ def parse_sets(items) -> dict:
     return out
 
 
-def summary(exp, df, wall, participants, n_strides) -> str:
+def check_out(out: str) -> None:
+    """ValueError unless ``out`` is, or can be made, a writable folder (checked before
+    any simulation; nothing is created)."""
+    path = os.path.abspath(out)
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ValueError(f"--out {out}: is an existing file, not a folder")
+    parent = path
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise ValueError(f"--out {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: {parent} is not writable")
+
+
+def _positive(flag, value):
+    if value is not None and value < 1:
+        raise ValueError(f"{flag}={value}: must be >= 1")
+
+
+def compile_cache(args) -> None:
+    """Turn on JAX's persistent compilation cache unless switched off."""
+    import jax
+
+    if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "locad_jax", "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def falls_text(fallen, fall_stride, shown: int = 5) -> str:
+    """``falls: 2 of 8 (participant 3 at stride 17, ...)``: the first ``shown``, then a count."""
+    import numpy as np
+
+    idx = np.flatnonzero(fallen)
+    if not len(idx):
+        return "falls: 0"
+    first = ", ".join(f"participant {i} at stride {int(fall_stride[i])}" for i in idx[:shown])
+    more = f" and {len(idx) - shown} more" if len(idx) > shown else ""
+    return f"falls: {len(idx)} of {len(fallen)} ({first}{more})"
+
+
+def summary(exp, df, wall, participants, n_strides, fallen, fall_stride) -> str:
     """Short text summary: falls, wall time, per-phase headline measures."""
-    falls = int(df.groupby("participant")["fallen"].any().sum())
     lines = [f"{exp.name} ({exp.alias or 'user'}, {exp.figure}): {participants} participants x "
-             f"{n_strides} strides in {wall:.1f} s, falls: {falls}"]
+             f"{n_strides} strides in {wall:.1f} s, {falls_text(fallen, fall_stride)}"]
     col, name, fmt = (("stride_frequency_hz", "stride frequency (Hz)", "{:.4f}") if exp.tied else
                       ("step_length_asymmetry", "step length asymmetry", "{:+.3f}"))
-    med = df.groupby("stride")[[col, "energy_rate"]].median()
-    phases = df.groupby("stride")["phase"].first()
+    walking = df[~df.fallen]
+    med = walking.groupby("stride")[[col, "energy_rate"]].median()
+    phases = walking.groupby("stride")["phase"].first()
     lines.append(f"  population medians of {name} and energy rate, first 5 -> last 50 strides:")
+    if fallen.any():
+        lines.append(f"  warning: {int(fallen.sum())} participants fell; the medians are over "
+                     "the survivors at each stride only")
     for label in dict.fromkeys(phases):
         idx = phases.index[phases == label]
         if label == "ramp" or len(idx) == 0:
@@ -60,42 +120,102 @@ def summary(exp, df, wall, participants, n_strides) -> str:
 
 
 def _experiment(name):
+    from . import experiments
+
     return experiments.load_toml(name) if name.endswith(".toml") else experiments.get(name)
 
 
+def _read_run(path) -> dict:
+    """The run record of ``locad run`` (run.json) for ``--from``."""
+    try:
+        with open(path) as f:
+            rec = json.load(f)
+    except OSError as err:
+        raise ValueError(f"--from {path}: cannot read: {err.strerror or err}") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--from {path}: not JSON: {err}") from None
+    missing = [k for k in ("experiment_spec", "overrides", "seed", "participants", "strides")
+               if k not in rec]
+    if missing:
+        raise ValueError(f"--from {path}: not a run.json of this version (no {missing[0]!r})")
+    return rec
+
+
 def cmd_run(args):
-    exp = _experiment(args.experiment)
-    overrides = parse_sets(args.set)
-    n_strides = args.strides or exp.n_strides
-    if args.participants < 1:
-        raise ValueError(f"--participants={args.participants}: must be >= 1")
-    if n_strides < 1:
-        raise ValueError(f"--strides={n_strides}: must be >= 1")
-    res = runner.run(exp, args.participants, args.seed, n_strides, overrides,
-                     progress=not args.quiet)
-    df = population_table(res.records, res.strides, exp.protocol, exp.protocol.leg_length)
+    if args.from_run:
+        given = [f for f, v in (("EXPERIMENT", args.experiment), ("--set", args.set),
+                                ("--participants", args.participants), ("--seed", args.seed),
+                                ("--strides", args.strides)) if v is not None]
+        if given:
+            raise ValueError(f"--from: {given[0]} comes from the file; give only --out or --quiet")
+        rec = _read_run(args.from_run)
+        from .experiments import Experiment
+
+        exp = Experiment.from_dict(rec["experiment_spec"])
+        overrides = {k: float(v) for k, v in rec["overrides"].items()}
+        participants, seed, n_strides = rec["participants"], rec["seed"], rec["strides"]
+    elif args.experiment is None:
+        raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")
+    else:
+        _positive("--participants", args.participants)
+        _positive("--strides", args.strides)
+        exp = _experiment(args.experiment)
+        overrides = parse_sets(args.set)
+        participants = DEFAULT_PARTICIPANTS if args.participants is None else args.participants
+        seed = 0 if args.seed is None else args.seed
+        n_strides = exp.n_strides if args.strides is None else args.strides
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = args.out or os.path.join("runs", f"{exp.name}-{stamp}")
-    writing.write_parquet(df, os.path.join(out, "strides.parquet"))
-    fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"))
+    check_out(out)
+    compile_cache(args)
+    import jax
+    import jaxlib
+    import numpy as np
+
+    from . import plots, runner, writing
+    from .params import flat_params, validate_params
+    from .table import column_metadata, population_table
+
+    validate_params(exp.params(**overrides))
+    try:
+        res = runner.run(exp, participants, seed, n_strides, overrides, progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the simulation; no files were written") from None
+    df = population_table(res.records, res.strides, exp.protocol, exp.protocol.leg_length)
+    writing.write_parquet(df, os.path.join(out, "strides.parquet"), column_metadata(df.columns))
+    fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
     writing.write_json({
-        "experiment": exp.name, "alias": exp.alias, "figure": exp.figure,
+        "command": ["locad", *args.argv], "experiment": exp.name, "alias": exp.alias,
+        "figure": exp.figure, "experiment_spec": exp.to_dict(), "overrides": overrides,
         "settings": {k: np.asarray(v).tolist() for k, v in flat_params(res.params).items()},
-        "learning_rate_spread": exp.learning_rate_spread, "seed": args.seed,
-        "participants": args.participants, "strides": n_strides, "version": __version__,
+        "learning_rate_spread": exp.learning_rate_spread, "seed": seed,
+        "participants": participants, "strides": n_strides, "version": __version__,
+        "versions": {"locad_jax": __version__, "jax": jax.__version__,
+                     "jaxlib": jaxlib.__version__, "numpy": np.__version__,
+                     "python": sys.version.split()[0]},
         "wall_s": res.wall_s, "falls": int(res.fallen.sum()),
         "fall_strides": {int(i): int(res.fall_stride[i]) for i in np.flatnonzero(res.fallen)},
     }, os.path.join(out, "run.json"))
-    print(summary(exp, df, res.wall_s, args.participants, n_strides))
+    print(summary(exp, df, res.wall_s, participants, n_strides, res.fallen, res.fall_stride))
     print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")
 
 
 def cmd_report(args):
-    from analysis.report import run_report
-
     out = args.out or os.path.join("runs", "report-" + datetime.datetime.now().strftime(
         "%Y%m%d-%H%M%S"))
-    table = run_report(out, args.participants, args.seed, progress=not args.quiet)
+    if args.participants < 3:
+        raise ValueError(f"--participants={args.participants}: a t-test needs at least 3 per group")
+    check_out(out)
+    compile_cache(args)
+    from analysis.report import run_report
+
+    try:
+        table = run_report(out, args.participants, args.seed, progress=not args.quiet)
+    except KeyboardInterrupt:
+        cmd = shlex.join(["locad", "report", "--participants", str(args.participants),
+                          "--seed", str(args.seed), "--out", out])
+        raise Interrupted(f"groups already simulated are kept in {out}/groups; resume with: "
+                          f"{cmd}") from None
     for _, r in table.iterrows():
         flag = "agrees" if r.agrees else "DIFFERS"
         print(f"{r.comparison[:64]:64s} p={r.p_value:<9.3g} paper: {r.paper_direction:26s} "
@@ -105,62 +225,112 @@ def cmd_report(args):
 
 
 def cmd_sweep(args):
-    from analysis import sensitivity
-
+    _positive("--chunk-rows", args.chunk_rows)
     from . import sweep
 
     spec = sweep.load_spec(args.spec)
     name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0]
     out = args.out or os.path.join("runs", f"sweep-{name}")
-    sweep.run_sweep(args.spec, out, progress=not args.quiet, chunk_rows=args.chunk_rows)
+    check_out(out)
+    compile_cache(args)
+    from analysis import sensitivity
+
+    try:
+        sweep.run_sweep(args.spec, out, progress=not args.quiet, chunk_rows=args.chunk_rows)
+    except KeyboardInterrupt:
+        man = os.path.join(out, "manifest.json")
+        done, total = 0, "?"
+        if os.path.exists(man):
+            with open(man) as f:
+                m = json.load(f)
+            done, total = len(m["chunks"]), m["n_chunks"]
+        cmd = ["locad", "sweep", args.spec, "--out", out]
+        if args.chunk_rows:
+            cmd += ["--chunk-rows", str(args.chunk_rows)]
+        raise Interrupted(f"{done} of {total} chunks done in {out}; resume with: "
+                          f"{shlex.join(cmd)}") from None
     df = sweep.load(out)
-    figs = sensitivity.figures(df, out)
+    figs = sensitivity.figures(df, out, title=f"sweep {name} ({spec['experiment']})")
     falls = df.groupby(["point", "participant"]).fallen.any()
     print(f"sweep {name}: {len(spec['points'])} points x {spec['participants']} participants, "
-          f"falls: {int(falls.sum())}")
+          f"falls: {int(falls.sum())} of {len(falls)}")
     print(f"wrote {out}/strides/ (Parquet dataset), manifest.json, "
           + ", ".join(os.path.basename(f) for f in figs))
 
 
 def cmd_experiments(args):
+    from . import experiments
+
     for e in experiments.REGISTRY.values():
         print(f"{e.name:32s} {e.figure:20s} {e.description}  [{e.alias}]")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="locad", description="LocAd locomotor adaptation simulator")
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows defaults, except None ones (those say in their help what they default to)."""
+
+    def _get_help_string(self, action):
+        return action.help if action.default is None else super()._get_help_string(action)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="locad", formatter_class=_Help,
+                                 description="LocAd locomotor adaptation simulator")
+    ap.add_argument("--version", action="version", version=f"locad_jax {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("experiments", help="list the experiments").set_defaults(fn=cmd_experiments)
-    r = sub.add_parser("run", help="simulate an experiment for a population")
-    r.add_argument("experiment", help="a name or release alias (see `locad experiments`) "
-                   "or a .toml file")
-    r.add_argument("--participants", type=int, default=8)
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--strides", type=int, default=None, help="default: the experiment's")
+    jax_opts = argparse.ArgumentParser(add_help=False)
+    jax_opts.add_argument("--no-compile-cache", action="store_true",
+                          help="do not use JAX's persistent compilation cache "
+                               "(also: LOCAD_NO_COMPILE_CACHE=1)")
+    jax_opts.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    def command(name, fn, help, **kw):
+        p = sub.add_parser(name, help=help, description=help, formatter_class=_Help, **kw)
+        p.set_defaults(fn=fn)
+        return p
+
+    command("experiments", cmd_experiments, "list the experiments")
+    r = command("run", cmd_run, "simulate an experiment for a population", parents=[jax_opts])
+    r.add_argument("experiment", nargs="?", help="a name or release alias (see `locad "
+                   "experiments`) or a .toml file")
+    r.add_argument("--from", dest="from_run", metavar="RUN.json",
+                   help="rerun the run recorded in a run.json (same experiment, settings, "
+                        "seed, participants and strides: the same table, bitwise)")
+    r.add_argument("--participants", type=int, help=f"population size (default: "
+                                                    f"{DEFAULT_PARTICIPANTS})")
+    r.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
+    r.add_argument("--strides", type=int, help="strides to simulate (default: the "
+                                               "experiment's)")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="change a parameter (e.g. learning_rate=2e-4); repeatable")
-    r.add_argument("--out", default=None, help="default: runs/<experiment>-<timestamp>")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.set_defaults(fn=cmd_run)
-    sw = sub.add_parser("sweep", help="run (or resume) a parameter sweep from a TOML spec")
-    sw.add_argument("spec")
-    sw.add_argument("--out", default=None, help="default: runs/sweep-<name>")
-    sw.add_argument("--chunk-rows", type=int, default=None,
-                    help="rows (point x participant) per chunk; default from the memory budget")
-    sw.add_argument("--quiet", action="store_true")
-    sw.set_defaults(fn=cmd_sweep)
-    rp = sub.add_parser("report", help="Supplementary Table 1: group comparisons")
-    rp.add_argument("--participants", type=int, default=16, help="per group")
-    rp.add_argument("--seed", type=int, default=0)
-    rp.add_argument("--out", default=None, help="default: runs/report-<timestamp>")
-    rp.add_argument("--quiet", action="store_true")
-    rp.set_defaults(fn=cmd_report)
-    args = ap.parse_args(argv)
+                   help="change a parameter (e.g. learning_rate=2e-4); repeatable; the "
+                        "settable NAMEs, with defaults and ranges, are listed by `locad params`")
+    r.add_argument("--out", help="output folder (default: runs/<experiment>-<timestamp>)")
+    sw = command("sweep", cmd_sweep, "run (or resume) a parameter sweep from a TOML spec",
+                 parents=[jax_opts])
+    sw.add_argument("spec", help="sweep spec (see sweeps/*.toml)")
+    sw.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    sw.add_argument("--chunk-rows", type=int, help="rows (point x participant) per chunk "
+                    "(default: from the spec's memory budget); the numbers do not depend on it")
+    rp = command("report", cmd_report, "Supplementary Table 1: group comparisons",
+                 parents=[jax_opts])
+    rp.add_argument("--participants", type=int, default=16, help="participants per group")
+    rp.add_argument("--seed", type=int, default=0, help="seed of the participants' noise")
+    rp.add_argument("--out", help="output folder (default: runs/report-<timestamp>)")
+    return ap
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser().parse_args(argv)
+    args.argv = argv
     try:
         args.fn(args)
-    except ValueError as err:
+    except (ValueError, OSError) as err:
         print(f"locad: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:
+        print(f"locad: interrupted: {err or 'files already written are complete'}",
+              file=sys.stderr)
+        return 130
     return 0
 
 

@@ -71,6 +71,27 @@ class Experiment(NamedTuple):
         schedule = pr.schedules(self.protocol, belt_keys)
         return params, schedule
 
+    def to_dict(self) -> dict:
+        """Everything that defines the experiment, JSON-ready (see :meth:`from_dict`)."""
+        p = self.protocol
+        return {"name": self.name, "alias": self.alias, "figure": self.figure,
+                "description": self.description, "n_strides": self.n_strides,
+                "settings": dict(self.settings), "learning_rate_spread": self.learning_rate_spread,
+                "protocol": {"phases": [ph._asdict() for ph in p.phases], "ramp_s": p.ramp_s,
+                             "leg_length": p.leg_length, "speeds_in": p.speeds_in,
+                             "noise": None if p.noise is None else p.noise._asdict()}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Experiment:
+        """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings)."""
+        p = d["protocol"]
+        protocol = pr.Protocol([pr.Phase(**ph) for ph in p["phases"]], float(p["ramp_s"]),
+                               float(p["leg_length"]), p["speeds_in"],
+                               None if p["noise"] is None else pr.BeltNoise(**p["noise"]))
+        return cls(d["name"], d["alias"], d["figure"], d["description"], protocol,
+                   int(d["n_strides"]), {k: float(v) for k, v in d["settings"].items()},
+                   float(d["learning_rate_spread"]))
+
     @property
     def tied(self) -> bool:
         """Whether the belts are tied throughout (stride frequency is the measure)."""
@@ -189,6 +210,29 @@ def get(name: str) -> Experiment:
     return REGISTRY[key]
 
 
+def read_toml(path) -> dict:
+    """A TOML file as a dict; ValueError naming the file if it is missing or not TOML."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: TOML syntax error: {err}") from None
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read: {err.strerror or err}") from None
+
+
+def number(path, field: str, value, integer: bool = False, minimum: float | None = None):
+    """``value`` checked to be a number (an integer, >= ``minimum``); ValueError names
+    the file and the field."""
+    kind = "an integer" if integer else "a number"
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or (integer and (not math.isfinite(value) or value != int(value)))):
+        raise ValueError(f"{path}: {field} = {value!r} is not {kind}")
+    if minimum is not None and not value >= minimum:
+        raise ValueError(f"{path}: {field} = {value!r} must be >= {minimum}")
+    return int(value) if integer else float(value)
+
+
 def load_toml(path) -> Experiment:
     """A user experiment from TOML, in the vocabulary of the built-in ones::
 
@@ -198,21 +242,26 @@ def load_toml(path) -> Experiment:
         ramp_s = 10
         speeds_in = "m/s"            # or "nondim" (default)
         learning_rate_spread = 0.0
-        [settings]
+        [settings]                   # Params names (`locad params`)
         learning_rate = 2e-4
+        exo = { magnitude = 0.2 }    # or "exo.magnitude" = 0.2
         [[phase]]
-        seconds = 120
+        seconds = 120                # or minutes = 2
         v1 = -1.1
-        v2 = -1.1
+        v2 = -1.1                    # default: v1
         label = "baseline"
         [[phase]]
         seconds = 60
         v1 = -1.5
         v2 = -0.75
         label = "adaptation"
+
+    Raises:
+      ValueError: one line naming the file and the field.
     """
-    with open(path, "rb") as f:
-        d = tomllib.load(f)
+    from .params import validate_params
+
+    d = read_toml(path)
     known = {"name", "description", "figure", "strides", "ramp_s", "speeds_in", "leg_length",
              "learning_rate_spread", "settings", "phase"}
     unknown = set(d) - known
@@ -221,24 +270,47 @@ def load_toml(path) -> Experiment:
     for req in ("name", "strides", "phase"):
         if req not in d:
             raise ValueError(f"{path}: missing {req!r}")
+    if not isinstance(d["phase"], list) or not d["phase"]:
+        raise ValueError(f"{path}: phase: give one or more [[phase]] tables")
     phases = []
     for j, ph in enumerate(d["phase"]):
+        where = f"phase {j + 1}"
         bad = set(ph) - {"seconds", "minutes", "v1", "v2", "label", "ramp_s"}
         if bad:
-            raise ValueError(f"{path}: phase {j}: unknown key {sorted(bad)[0]!r}")
-        secs = ph["seconds"] if "seconds" in ph else 60.0 * ph.get("minutes", float("nan"))
-        phases.append(pr.Phase(float(secs), float(ph["v1"]), float(ph.get("v2", ph["v1"])),
-                               ph.get("label", ""), ph.get("ramp_s")))
-    protocol = pr.Protocol(phases, ramp_s=float(d.get("ramp_s", 10.0)),
-                           leg_length=float(d.get("leg_length", 0.95)),
-                           speeds_in=d.get("speeds_in", "nondim"))
-    protocol.knots()   # validates
-    exp = Experiment(d["name"], "", d.get("figure", "user"), d.get("description", ""), protocol,
-                     int(d["strides"]), dict(d.get("settings", {})),
-                     float(d.get("learning_rate_spread", 0.0)))
-    exp.params()       # validates the setting names
+            raise ValueError(f"{path}: {where}: unknown key {sorted(bad)[0]!r}")
+        for req in ("v1", "seconds" if "minutes" not in ph else "minutes"):
+            if req not in ph:
+                raise ValueError(f"{path}: {where}: missing {req!r}")
+        secs = (number(path, f"{where} seconds", ph["seconds"], minimum=0) if "seconds" in ph
+                else 60.0 * number(path, f"{where} minutes", ph["minutes"], minimum=0))
+        v1 = number(path, f"{where} v1", ph["v1"])
+        v2 = number(path, f"{where} v2", ph.get("v2", v1))
+        ramp = None if "ramp_s" not in ph else number(path, f"{where} ramp_s", ph["ramp_s"],
+                                                      minimum=0)
+        phases.append(pr.Phase(secs, v1, v2, str(ph.get("label", "")), ramp))
+    if d.get("speeds_in", "nondim") not in ("nondim", "m/s"):
+        raise ValueError(f"{path}: speeds_in = {d['speeds_in']!r}: 'nondim' or 'm/s'")
+    protocol = pr.Protocol(phases, ramp_s=number(path, "ramp_s", d.get("ramp_s", 10.0), minimum=0),
+                           leg_length=number(path, "leg_length", d.get("leg_length", 0.95),
+                                             minimum=1e-9),
+                           speeds_in=d["speeds_in"] if "speeds_in" in d else "nondim")
+    settings = {}
+    for k, v in d.get("settings", {}).items():
+        for name, value in (v.items() if isinstance(v, dict) else [(None, v)]):
+            key = k if name is None else f"{k}.{name}"
+            settings[key] = number(path, f"[settings] {key}", value)
+    exp = Experiment(str(d["name"]), "", str(d.get("figure", "user")),
+                     str(d.get("description", "")), protocol,
+                     number(path, "strides", d["strides"], integer=True, minimum=1), settings,
+                     number(path, "learning_rate_spread", d.get("learning_rate_spread", 0.0),
+                            minimum=0))
+    try:
+        protocol.knots()
+        validate_params(exp.params())
+    except ValueError as err:
+        raise ValueError(f"{path}: [settings] {err}" if "parameter" in str(err)
+                         else f"{path}: {err}") from None
     return exp
-
 
 
 def markdown_table() -> str:

@@ -1,34 +1,93 @@
-"""Figures of a run: belt speeds, asymmetry (or stride frequency), metabolic rate."""
+"""Figures of a run: belt speeds, asymmetry (or stride frequency), metabolic rate, survivors.
 
-import matplotlib
+Every panel is the population's median and interquartile band against
+stride, over the participants still walking; phases are shaded and labelled;
+a survivors panel (with a tick per fall) is added when anyone fell.
+"""
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from . import writing  # noqa: E402
+from . import constants as C
+from . import writing
 
 
-def _band(ax, df, col, color):
-    g = df.groupby("stride")[col]
-    q = g.quantile([0.25, 0.5, 0.75]).unstack()
+def _band(ax, df, col, color, **kw):
+    q = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
     ax.fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.3, lw=0)
-    ax.plot(q.index, q[0.5], color=color, lw=1)
-    ax.set_ylabel(col.replace("_", " "))
+    ax.plot(q.index, q[0.5], color=color, lw=1, **kw)
 
 
-def save_panels(df, exp, path):
-    """Population median and interquartile band against stride (PNG at ``path``)."""
-    split = (df["v_belt1"] != df["v_belt2"]).any()
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    first = df[df.participant == 0]
-    axes[0].plot(first.stride, -first.v_belt1, label="belt 1")
-    axes[0].plot(first.stride, -first.v_belt2, label="belt 2", ls="--")
-    axes[0].set_ylabel("belt speed (non-dim)")
-    axes[0].legend(loc="upper right", fontsize=8)
-    _band(axes[1], df, "step_length_asymmetry" if split else "stride_frequency_hz", "C0")
-    _band(axes[2], df, "metabolic_rate_calorimetry", "C3")
-    axes[2].set_xlabel("stride")
-    axes[0].set_title(f"{exp.name} ({exp.figure}), {df.participant.nunique()} participants")
+def _phases(ax_top, axes, df):
+    """Shade the phases (from the strides' protocol phase) and label them above ``ax_top``
+    where the label fits."""
+    phase = df[df.phase != "fallen"].groupby("stride")["phase"].first()
+    if phase.empty:
+        return
+    strides, labels = phase.index.to_numpy(), phase.to_numpy()
+    span = df.stride.max() - df.stride.min() + 1
+    starts = [0] + [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
+    shade = 0
+    for a, b in zip(starts, starts[1:] + [len(labels)]):
+        x0, x1, label = strides[a] - 0.5, strides[b - 1] + 0.5, labels[a]
+        ramp = label == "ramp"
+        for ax in axes:
+            ax.axvspan(x0, x1, color="0.6" if ramp else ("0.93" if shade % 2 else "white"),
+                       alpha=0.5 if ramp else 1.0, lw=0, zorder=0)
+        shade += not ramp
+        if x1 - x0 > 0.012 * span * (len(label) + 1):
+            ax_top.text((x0 + x1) / 2, 1.02, label, transform=ax_top.get_xaxis_transform(),
+                        ha="center", va="bottom", fontsize=7, color="0.4" if ramp else "k")
+
+
+def save_panels(df, exp, path, overrides=None):
+    """Write the run's figure (PNG at ``path``); returns ``path``.
+
+    Args:
+      df: the run's table (:func:`locad_jax.table.population_table`).
+      exp: the experiment (name, figure, protocol).
+      path: PNG file.
+      overrides: the ``--set`` changes, shown in the title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    walking = df[~df.fallen]
+    n_part = df.participant.nunique()
+    fall_at = df[df.fallen].groupby("participant")["stride"].min()
+    fig, axes = plt.subplots(3 + bool(len(fall_at)), 1, figsize=(8, 2.2 * (3 + bool(len(fall_at)))
+                                                                 + 1.2), sharex=True)
+    su = C.speed_unit(exp.protocol.leg_length)
+    speeds = walking.assign(belt1=-walking.v_belt1 * su, belt2=-walking.v_belt2 * su)
+    _band(axes[0], speeds, "belt1", "C0", label="belt 1")
+    _band(axes[0], speeds, "belt2", "C1", label="belt 2", ls="--")
+    axes[0].set_ylabel("treadmill speed (m/s)")
+    axes[0].legend(loc="lower right", fontsize=7, title="speed of the belt surface, positive "
+                   "(the model's speeds are negative)", title_fontsize=6)
+    if exp.tied:
+        _band(axes[1], walking, "stride_frequency_hz", "C2")
+        axes[1].set_ylabel("stride frequency (Hz)")
+    else:
+        _band(axes[1], walking, "step_length_asymmetry", "C2")
+        axes[1].axhline(0, color="0.5", lw=0.5)
+        axes[1].set_ylabel("step length asymmetry,\n(fast - slow)/(fast + slow)\n(non-dim)",
+                           fontsize=8)
+    _band(axes[2], walking, "metabolic_rate_calorimetry", "C3")
+    axes[2].set_ylabel("metabolic rate,\ncalorimetry (non-dim,\nM g^1.5 L^0.5)", fontsize=8)
+    if len(fall_at):
+        alive = (~df.fallen).groupby(df.stride).sum()
+        axes[3].step(alive.index, alive.to_numpy(), where="post", color="k", lw=1)
+        axes[3].plot(fall_at.to_numpy(), [-0.1 * n_part] * len(fall_at), "|", color="C3",
+                     ms=8, label="a fall")
+        axes[3].set_ylim(-0.2 * n_part, 1.1 * n_part)
+        axes[3].set_ylabel("participants\nwalking")
+        axes[3].legend(loc="lower left", fontsize=7)
+    axes[-1].set_xlabel("stride")
+    _phases(axes[0], axes, df)
+    sets = ", ".join(f"{k}={v:g}" for k, v in (overrides or {}).items())
+    falls = f", {len(fall_at)} fell (medians over survivors)" if len(fall_at) else ", no falls"
+    fig.suptitle(f"{exp.name} ({exp.figure}): {n_part} participants{falls}\n"
+                 f"median and interquartile range" + (f"; --set {sets}" if sets else ""),
+                 fontsize=9)
     fig.tight_layout()
     writing.save_figure(fig, path)
     plt.close(fig)

@@ -18,7 +18,8 @@ chunks sized to the memory budget. A chunk is a self-contained unit of work
 ``strides/part-NNNNN.parquet`` atomically, so an interrupted sweep resumes
 where it stopped and a distributed executor could schedule chunks anywhere.
 Participant j uses the same key at every grid point (common random numbers),
-so the same seed gives the same numbers at any chunk size.
+so the same seed gives the same numbers, bitwise, at any chunk size (every
+chunk runs as blocks of :data:`locad_jax.runner.BLOCK_ROWS` rows).
 """
 
 import hashlib
@@ -27,21 +28,16 @@ import json
 import os
 import time
 
-try:
-    import tomllib
-except ModuleNotFoundError:   # Python < 3.11
-    import tomli as tomllib
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
 from . import __version__, experiments, protocols, runner, writing
-from .params import PARAM_RANGES, flat_params
+from .params import PARAM_RANGES, flat_params, replace_params, validate_params
 from .schedule import BeltSchedule
 from .simulate import participant_keys
-from .table import TABLE_RECORDS, population_table
+from .table import TABLE_RECORDS, column_metadata, population_table
 
 #: Sweepable names: every traced parameter, plus the belt-noise size (m/s).
 SWEEPABLE = tuple(PARAM_RANGES) + ("belt_noise_sd",)
@@ -50,15 +46,18 @@ SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
 
 
 def load_spec(path) -> dict:
-    """Read and validate a sweep spec; returns it with ``points`` (list of dicts)."""
-    with open(path, "rb") as f:
-        spec = tomllib.load(f)
+    """Read and validate a sweep spec; returns it with ``points`` (list of dicts).
+
+    Every point's values are checked against ``PARAM_RANGES`` here, before
+    anything runs or is written (ValueError: one line naming the file).
+    """
+    spec = experiments.read_toml(path)
     unknown = set(spec) - SPEC_KEYS
     if unknown:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(SPEC_KEYS)}")
     if "experiment" not in spec:
         raise ValueError(f"{path}: missing 'experiment'")
-    experiments.get(spec["experiment"])
+    exp = experiments.get(spec["experiment"])
     if ("grid" in spec) == ("point" in spec):
         raise ValueError(f"{path}: give exactly one of [grid] or [[point]]")
     if "grid" in spec:
@@ -75,16 +74,25 @@ def load_spec(path) -> dict:
             if k not in SWEEPABLE:
                 raise ValueError(f"{path}: unknown sweep parameter {k!r}; "
                                  f"known: {', '.join(SWEEPABLE)}")
-            if not isinstance(v, (int, float)) or isinstance(v, bool):
-                raise ValueError(f"{path}: sweep parameter {k}={v!r} is not a number")
-    n = int(spec.get("participants", 8))
-    if n < 1:
-        raise ValueError(f"{path}: participants={n} must be >= 1")
-    spec = dict(spec, points=points, participants=n, seed=int(spec.get("seed", 0)),
-                record_every=int(spec.get("record_every", 1)),
-                memory_budget_mb=float(spec.get("memory_budget_mb", 1500)))
-    if spec["record_every"] < 1:
-        raise ValueError(f"{path}: record_every must be >= 1")
+            experiments.number(path, f"sweep parameter {k}", v)
+        plain = {k: v for k, v in p.items() if k != "belt_noise_sd"}
+        try:
+            validate_params(replace_params(exp.params(), **plain))
+        except ValueError as err:
+            raise ValueError(f"{path}: sweep point {p}: {err}") from None
+        if "belt_noise_sd" in p:
+            if exp.protocol.noise is None:
+                raise ValueError(f"{path}: belt_noise_sd: experiment {exp.name!r} has no belt noise")
+            experiments.number(path, "sweep parameter belt_noise_sd", p["belt_noise_sd"], minimum=0)
+    num = experiments.number
+    spec = dict(spec, points=points,
+                participants=num(path, "participants", spec.get("participants", 8), True, 1),
+                seed=num(path, "seed", spec.get("seed", 0), True, 0),
+                record_every=num(path, "record_every", spec.get("record_every", 1), True, 1),
+                memory_budget_mb=num(path, "memory_budget_mb", spec.get("memory_budget_mb", 1500),
+                                     minimum=1))
+    if "strides" in spec:
+        spec["strides"] = num(path, "strides", spec["strides"], True, 1)
     return spec
 
 
@@ -143,8 +151,12 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
       spec_path: TOML sweep spec.
       out: output folder (``manifest.json``, ``strides/part-*.parquet``).
       progress: progress bar over chunks.
-      chunk_rows: rows per chunk (default: from the memory budget).
+      chunk_rows: rows per chunk (>= 1; default: from the memory budget). The
+        numbers do not depend on it (bitwise).
     """
+    if chunk_rows is not None and (isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int)
+                                   or chunk_rows < 1):
+        raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
     spec = load_spec(spec_path)
     exp = experiments.get(spec["experiment"])
     n_strides = int(spec.get("strides", exp.n_strides))
@@ -172,6 +184,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         "n_chunks": len(chunks), "version": __version__, "fingerprint": fp,
         "columns_grid": sorted({k for p in points for k in p}),
     })
+    writing.write_json(manifest, man_path)
     keys_all = participant_keys(spec["seed"], P)
     from tqdm import tqdm
 
@@ -190,7 +203,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         for name in manifest["columns_grid"]:
             vals = np.asarray([points[g].get(name, _default(exp, name)) for g, _ in chunk], float)
             df.insert(1, name, vals[row_idx])
-        writing.write_parquet(df, part)
+        writing.write_parquet(df, part, column_metadata(df.columns))
         manifest["chunks"][str(c)] = {"rows": len(chunk), "wall_s": time.perf_counter() - t0,
                                       "falls": int(res.fallen.sum())}
         writing.write_json(manifest, man_path)

@@ -1,6 +1,7 @@
 """Atomic writing of results: a crash or Ctrl-C never leaves a half file."""
 
 import json
+import math
 import os
 import tempfile
 
@@ -19,17 +20,44 @@ def _atomic(path, write):
             os.remove(tmp)
 
 
-def write_parquet(df, path):
-    """Write a DataFrame to Parquet atomically."""
-    _atomic(path, lambda tmp: df.to_parquet(tmp, index=False))
+def write_parquet(df, path, columns: dict | None = None):
+    """Write a DataFrame to Parquet atomically.
+
+    ``columns`` (``{column: {"unit", "description"}}``) goes into the schema
+    metadata as JSON under ``b"locad.columns"`` and into each field's metadata
+    (``b"unit"``, ``b"description"``).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if columns:
+        fields = [f.with_metadata({b"unit": columns[f.name]["unit"].encode(),
+                                   b"description": columns[f.name]["description"].encode()})
+                  if f.name in columns else f for f in table.schema]
+        meta = {**(table.schema.metadata or {}), b"locad.columns": json.dumps(columns).encode()}
+        table = table.cast(pa.schema(fields, metadata=meta))
+    _atomic(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def json_safe(obj):
+    """``obj`` with non-finite floats as the strings "inf", "-inf", "nan" (``float()``
+    reads them back) and numpy scalars and arrays as Python numbers and lists."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return json_safe(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
 
 
 def write_json(obj, path):
-    """Write JSON atomically."""
-    def w(tmp):
-        with open(tmp, "w") as f:
-            json.dump(obj, f, indent=1, default=float)
-    _atomic(path, w)
+    """Write strict JSON atomically (non-finite floats as strings, see :func:`json_safe`)."""
+    text = json.dumps(json_safe(obj), indent=1, allow_nan=False)
+    write_text(text + "\n", path)
 
 
 def save_figure(fig, path):

@@ -1,6 +1,8 @@
 import os
 
-import jax
+os.environ.setdefault("LOCAD_NO_COMPILE_CACHE", "1")   # tests never write the user's cache
+
+import jax  # noqa: E402
 import pytest
 
 jax.config.update("jax_enable_x64", True)

@@ -119,12 +119,6 @@ def summary(exp, df, wall, participants, n_strides, fallen, fall_stride) -> str:
     return "\n".join(lines)
 
 
-def _experiment(name):
-    from . import experiments
-
-    return experiments.load_toml(name) if name.endswith(".toml") else experiments.get(name)
-
-
 def _read_run(path) -> dict:
     """The run record of ``locad run`` (run.json) for ``--from``."""
     try:
@@ -159,7 +153,9 @@ def cmd_run(args):
     else:
         _positive("--participants", args.participants)
         _positive("--strides", args.strides)
-        exp = _experiment(args.experiment)
+        from .experiments import find
+
+        exp = find(args.experiment)
         overrides = parse_sets(args.set)
         participants = DEFAULT_PARTICIPANTS if args.participants is None else args.participants
         seed = 0 if args.seed is None else args.seed

@@ -210,6 +210,14 @@ def get(name: str) -> Experiment:
     return REGISTRY[key]
 
 
+def find(name: str, base: str = ".") -> Experiment:
+    """A built-in experiment by name or alias, or a TOML experiment file (``*.toml``,
+    relative to ``base``)."""
+    import os
+
+    return load_toml(os.path.join(base, name)) if name.endswith(".toml") else get(name)
+
+
 def read_toml(path) -> dict:
     """A TOML file as a dict; ValueError naming the file if it is missing or not TOML."""
     try:

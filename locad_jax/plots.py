@@ -5,6 +5,8 @@ stride, over the participants still walking; phases are shaded and labelled;
 a survivors panel (with a tick per fall) is added when anyone fell.
 """
 
+import numpy as np
+
 from . import constants as C
 from . import writing
 
@@ -24,7 +26,7 @@ def _phases(ax_top, axes, df):
     strides, labels = phase.index.to_numpy(), phase.to_numpy()
     span = df.stride.max() - df.stride.min() + 1
     starts = [0] + [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
-    shade = 0
+    shade, right = 0, -np.inf
     for a, b in zip(starts, starts[1:] + [len(labels)]):
         x0, x1, label = strides[a] - 0.5, strides[b - 1] + 0.5, labels[a]
         ramp = label == "ramp"
@@ -32,9 +34,12 @@ def _phases(ax_top, axes, df):
             ax.axvspan(x0, x1, color="0.6" if ramp else ("0.93" if shade % 2 else "white"),
                        alpha=0.5 if ramp else 1.0, lw=0, zorder=0)
         shade += not ramp
-        if x1 - x0 > 0.012 * span * (len(label) + 1):
-            ax_top.text((x0 + x1) / 2, 1.02, label, transform=ax_top.get_xaxis_transform(),
+        width = 0.011 * span * (len(label) + 1)   # about the label's width at 7 pt
+        mid = (x0 + x1) / 2
+        if (width < x1 - x0 or not ramp) and mid - width / 2 > right:
+            ax_top.text(mid, 1.02, label, transform=ax_top.get_xaxis_transform(),
                         ha="center", va="bottom", fontsize=7, color="0.4" if ramp else "k")
+            right = mid + width / 2
 
 
 def save_panels(df, exp, path, overrides=None):
@@ -61,7 +66,7 @@ def save_panels(df, exp, path, overrides=None):
     _band(axes[0], speeds, "belt1", "C0", label="belt 1")
     _band(axes[0], speeds, "belt2", "C1", label="belt 2", ls="--")
     axes[0].set_ylabel("treadmill speed (m/s)")
-    axes[0].legend(loc="lower right", fontsize=7, title="speed of the belt surface, positive "
+    axes[0].legend(loc="best", fontsize=7, title="speed of the belt surface, positive "
                    "(the model's speeds are negative)", title_fontsize=6)
     if exp.tied:
         _band(axes[1], walking, "stride_frequency_hz", "C2")

@@ -2,7 +2,7 @@
 
 A sweep spec (TOML; shipped ones are in ``sweeps/``)::
 
-    experiment = "classic-split-belt"
+    experiment = "classic-split-belt"   # or a TOML experiment file, relative to the spec
     participants = 8          # per grid point
     seed = 0
     strides = 3950            # optional (default: the experiment's)
@@ -57,7 +57,7 @@ def load_spec(path) -> dict:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(SPEC_KEYS)}")
     if "experiment" not in spec:
         raise ValueError(f"{path}: missing 'experiment'")
-    exp = experiments.get(spec["experiment"])
+    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(path)))
     if ("grid" in spec) == ("point" in spec):
         raise ValueError(f"{path}: give exactly one of [grid] or [[point]]")
     if "grid" in spec:
@@ -158,7 +158,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
                                    or chunk_rows < 1):
         raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
     spec = load_spec(spec_path)
-    exp = experiments.get(spec["experiment"])
+    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(spec_path)))
     n_strides = int(spec.get("strides", exp.n_strides))
     P, points = spec["participants"], spec["points"]
     rows = [(g, j) for g in range(len(points)) for j in range(P)]

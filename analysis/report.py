@@ -157,7 +157,9 @@ def table_s1(tables: dict, rows=ROWS) -> pd.DataFrame:
         recs.append({
             "comparison": row.comparison, "figure": row.figure,
             "measure": f"{row.a.label} ({row.a.unit})", "group_a": row.a.group,
-            "group_b": row.b.group + ("" if row.a.label == row.b.label else f" ({row.b.label})"),
+            "group_b": row.b.group + ("" if row.a.label.replace(row.a.phase, "")
+                                      == row.b.label.replace(row.b.phase, "")
+                                      else f" ({row.b.label})"),
             "n_a": int(np.isfinite(a).sum()), "n_b": int(np.isfinite(b).sum()),
             "mean_a": c.mean_a, "mean_b": c.mean_b, "test": c.test, "statistic": c.statistic,
             "df": c.df, "p_value": c.p_value, "effect_size": c.effect_size,

@@ -52,8 +52,13 @@ def _x_axis(ax, vals):
     if len(pos) and pos.max() / pos.min() > 20 and vals.min() >= 0:
         if vals.min() > 0:
             ax.set_xscale("log")
+            ax.set_xlim(vals.min() / 1.5, vals.max() * 1.5)
         else:
             ax.set_xscale("symlog", linthresh=pos.min())
+            ax.set_xlim(-0.3 * pos.min(), vals.max() * 1.5)
+    else:
+        pad = 0.05 * (vals.max() - vals.min())
+        ax.set_xlim(vals.min() - pad, vals.max() + pad)
     ax.set_xticks(vals, [f"{v:g}" for v in vals], rotation=45, fontsize=7)
     ax.minorticks_off()
 

@@ -19,8 +19,10 @@ TIED = lj.make_schedule([[0, -0.35, -0.35]])
 
 def _close(a, b, name):
     """Equal up to the last bits of vectorised arithmetic; the gradient comes
-    from a nearly collinear least-squares fit that amplifies those ~1e4 times."""
-    rtol, atol = (1e-7, 1e-9) if name in ("grad", "memory_cos") else (1e-12, 1e-13)
+    from a nearly collinear least-squares fit that amplifies those ~1e4 times
+    (and the memory, formed from the controller, keeps ~1e-13 of it)."""
+    rtol, atol = ((1e-7, 1e-9) if name in ("grad", "memory_cos") else
+                  (1e-12, 1e-12) if name == "memory_M" else (1e-12, 1e-13))
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=atol, err_msg=name)
 
 

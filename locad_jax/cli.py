@@ -145,8 +145,12 @@ def cmd_run(args):
         rec = _read_run(args.from_run)
         from .experiments import Experiment
 
-        exp = Experiment.from_dict(rec["experiment_spec"])
-        overrides = {k: float(v) for k, v in rec["overrides"].items()}
+        try:
+            exp = Experiment.from_dict(rec["experiment_spec"])
+            overrides = {k: float(v) for k, v in rec["overrides"].items()}
+        except (KeyError, TypeError, AttributeError) as err:
+            raise ValueError(f"--from {args.from_run}: experiment_spec or overrides is "
+                             f"malformed ({type(err).__name__}: {err})") from None
         participants, seed, n_strides = rec["participants"], rec["seed"], rec["strides"]
     elif args.experiment is None:
         raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")

@@ -26,17 +26,19 @@ def _phases(ax_top, axes, df):
     strides, labels = phase.index.to_numpy(), phase.to_numpy()
     span = df.stride.max() - df.stride.min() + 1
     starts = [0] + [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
-    shade, right = 0, -np.inf
+    shade, right, last = 0, -np.inf, None
     for a, b in zip(starts, starts[1:] + [len(labels)]):
         x0, x1, label = strides[a] - 0.5, strides[b - 1] + 0.5, labels[a]
         ramp = label == "ramp"
+        repeat = label == last   # the same phase again after a ramp at unchanged speeds
+        if not ramp and not repeat:
+            shade, last = shade + 1, label
         for ax in axes:
-            ax.axvspan(x0, x1, color="0.6" if ramp else ("0.93" if shade % 2 else "white"),
+            ax.axvspan(x0, x1, color="0.6" if ramp else ("0.93" if shade % 2 == 0 else "white"),
                        alpha=0.5 if ramp else 1.0, lw=0, zorder=0)
-        shade += not ramp
         width = 0.011 * span * (len(label) + 1)   # about the label's width at 7 pt
         mid = (x0 + x1) / 2
-        if (width < x1 - x0 or not ramp) and mid - width / 2 > right:
+        if not repeat and (width < x1 - x0 or not ramp) and mid - width / 2 > right:
             ax_top.text(mid, 1.02, label, transform=ax_top.get_xaxis_transform(),
                         ha="center", va="bottom", fontsize=7, color="0.4" if ramp else "k")
             right = mid + width / 2
@@ -65,9 +67,10 @@ def save_panels(df, exp, path, overrides=None):
     speeds = walking.assign(belt1=-walking.v_belt1 * su, belt2=-walking.v_belt2 * su)
     _band(axes[0], speeds, "belt1", "C0", label="belt 1")
     _band(axes[0], speeds, "belt2", "C1", label="belt 2", ls="--")
-    axes[0].set_ylabel("treadmill speed (m/s)")
-    axes[0].legend(loc="best", fontsize=7, title="speed of the belt surface, positive "
-                   "(the model's speeds are negative)", title_fontsize=6)
+    axes[0].set_ylabel("treadmill speed (m/s),\npositive (the model's\nbelt speeds are "
+                       "negative)", fontsize=8)
+    axes[0].margins(y=0.3)
+    axes[0].legend(loc="best", fontsize=7, ncol=2)
     if exp.tied:
         _band(axes[1], walking, "stride_frequency_hz", "C2")
         axes[1].set_ylabel("stride frequency (Hz)")

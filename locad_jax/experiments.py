@@ -11,6 +11,7 @@ TOML file (:func:`load_toml`).
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple
 
 try:
@@ -213,8 +214,6 @@ def get(name: str) -> Experiment:
 def find(name: str, base: str = ".") -> Experiment:
     """A built-in experiment by name or alias, or a TOML experiment file (``*.toml``,
     relative to ``base``)."""
-    import os
-
     return load_toml(os.path.join(base, name)) if name.endswith(".toml") else get(name)
 
 

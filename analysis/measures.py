@@ -28,18 +28,32 @@ def phase_matrix(df: pd.DataFrame, phase: str, column: str):
     padded with NaN on the right; and the number of strides per participant (P,).
 
     A phase label that occurs in two stretches must be told apart by the
-    caller (protocols label each stretch differently).
+    caller (protocols label each stretch differently). The measures below
+    count strides as columns, so the table must hold every stride.
     """
     sub = df[df["phase"] == phase]
     if sub.empty:
         raise ValueError(f"no strides in phase {phase!r}; phases: {sorted(df['phase'].unique())}")
     sub = sub.sort_values(["participant", "stride"])
+    if (sub.groupby("participant")["stride"].diff().dropna() != 1).any():
+        raise ValueError(f"phase {phase!r}: the table does not hold every stride (recorded "
+                         "every k-th?); these measures count strides, use stride_window")
     groups = [g[column].to_numpy(np.float64) for _, g in sub.groupby("participant", sort=True)]
     n = np.asarray([len(g) for g in groups])
     out = np.full((len(groups), n.max()), np.nan)
     for i, g in enumerate(groups):
         out[i, :len(g)] = g
     return out, n
+
+
+def stride_window(g: pd.DataFrame, n: int, end: str = "first") -> pd.DataFrame:
+    """Rows of one participant's table ``g`` (sorted by stride) in its first or last
+    ``n`` strides, counted in strides whatever the recording interval."""
+    if g.empty:
+        return g
+    s = g["stride"].to_numpy()
+    keep = s < s[0] + n if end == "first" else s > s[-1] - n
+    return g[keep]
 
 
 def _last(y, n):

@@ -9,7 +9,6 @@ import pytest
 from locad_jax.analysis import measures as am
 from locad_jax import experiments as ex
 from locad_jax import runner
-from locad_jax.table import population_table
 
 pytestmark = pytest.mark.slow
 P = 4
@@ -20,7 +19,7 @@ def table(name, participants=P):
     e = ex.get(name)
     r = runner.run(e, participants, seed=0)
     assert not r.fallen.any(), name
-    return population_table(r.records, r.strides, e.protocol, e.protocol.leg_length)
+    return r.table(e.protocol)
 
 
 def phase(name, label, col="step_length_asymmetry"):

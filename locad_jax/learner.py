@@ -20,13 +20,39 @@ STATE_DIMS = 4
 N_CONTROLS = 8
 
 
-class Window(NamedTuple):
-    """Ring buffer of the last W strides' records; stride i is in row ``i % W``."""
+#: Columns of a window row: x_i (4), p_try,i (8), x_{i+1} (4), J_i (1).
+COL_X, COL_P, COL_X_NEXT, COL_J = slice(0, 4), slice(4, 12), slice(12, 16), 16
+ROW = 17
 
-    x: jnp.ndarray        # (W, 4) mid-stance state x_i (s without theta)
-    p: jnp.ndarray        # (W, 8) controller tried, p_try,i
-    x_next: jnp.ndarray   # (W, 4) next mid-stance state x_{i+1}
-    J: jnp.ndarray        # (W,) sensed cost J_i
+
+class Window(NamedTuple):
+    """Ring buffer of the last W strides' records; stride i is in row ``i % W``.
+
+    One (W, 17) array (a single in-place update per stride), read by name.
+    """
+
+    rows: jnp.ndarray     # (W, 17): x_i | p_try,i | x_{i+1} | J_i
+
+    @property
+    def x(self):          # (W, 4) mid-stance state x_i (s without theta)
+        return self.rows[:, COL_X]
+
+    @property
+    def p(self):          # (W, 8) controller tried, p_try,i
+        return self.rows[:, COL_P]
+
+    @property
+    def x_next(self):     # (W, 4) next mid-stance state x_{i+1}
+        return self.rows[:, COL_X_NEXT]
+
+    @property
+    def J(self):          # (W,) sensed cost J_i
+        return self.rows[:, COL_J]
+
+
+def window_row(s, p_try, s_next, J_i):
+    """The (17,) row of one stride."""
+    return jnp.concatenate([s[1:], p_try, s_next[1:], jnp.reshape(J_i, (1,))])
 
 
 class LearnerState(NamedTuple):
@@ -39,8 +65,7 @@ class LearnerState(NamedTuple):
 def init(window: int) -> LearnerState:
     """Zero gradient and an empty window of ``window`` strides."""
     z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
-    return LearnerState(z(N_CONTROLS), Window(z(window, STATE_DIMS), z(window, N_CONTROLS),
-                                              z(window, STATE_DIMS), z(window)))
+    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)))
 
 
 def least_squares(Z, Y, valid=True, newest=-1):
@@ -141,11 +166,8 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     """
     W = config.window
     pos = i % W
-    old = jax.tree_util.tree_map(lambda a: a[pos], state.window)
-    row = Window(s[1:], p_try, s_next[1:], J)
-    row = jax.tree_util.tree_map(lambda o, n: jnp.where(keep, o, n), old, row)
-    win = jax.tree_util.tree_map(
-        lambda a, r: jax.lax.dynamic_update_index_in_dim(a, r, pos, 0), state.window, row)
+    row = jnp.where(keep, state.window.rows[pos], window_row(s, p_try, s_next, J))
+    win = Window(jax.lax.dynamic_update_index_in_dim(state.window.rows, row, pos, 0))
     full = i + 1 > W
     g_fit, resid = fit_and_gradient(win.x, win.p, win.x_next, win.J, config.internal_model,
                                     full, pos)

@@ -69,7 +69,7 @@ def block_index(n_rows: int) -> list:
 
 def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                    record=TABLE_RECORDS, record_every: int = 1,
-                   progress: bool = False) -> PopulationRun:
+                   progress: bool = False, devices: tuple | None = None) -> PopulationRun:
     """Simulate a population (one row per key) in blocks of rows and chunks of strides.
 
     Every block has :data:`BLOCK_ROWS` rows (the last padded with copies of a
@@ -85,6 +85,9 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
       record, record_every: what to keep (see :class:`Config`).
       progress: show a progress bar (participant-strides; "compiling" until
         the first block returns).
+      devices: the devices in use (``Config.devices``), or None: those active
+        in ``params``. A sweep names them for all its points, so that every
+        chunk runs the same program.
     """
     from tqdm import tqdm
 
@@ -96,7 +99,8 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
               for ix in block_index(n_rows)]
     chunk = chunk_size(n_strides, record_every)
-    cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk))
+    cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk),
+                     devices=devices)
     carries = [init_population_carry(s, cfg, BLOCK_ROWS, params=p) for _, p, s in blocks]
     recs, strides = [[] for _ in blocks], []
     t0 = time.perf_counter()
@@ -106,7 +110,8 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
         while done < n_strides:
             step = min(chunk, n_strides - done)
             if step != cfg.n_strides:
-                cfg = config_for(params, schedule, step, record, record_every=min(record_every, step))
+                cfg = config_for(params, schedule, step, record,
+                                 record_every=min(record_every, step), devices=devices)
             for b, (k, p, s) in enumerate(blocks):
                 res = simulate_population(k, p, s, cfg, carry=carries[b])
                 carries[b] = res.carry

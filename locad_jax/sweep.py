@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__, experiments, protocols, runner, writing
+from . import devices as dev
 from .params import broadcast, flat_params, replace_params, specs, validate_params
 from .schedule import BeltSchedule
 from .simulation import participant_keys
@@ -75,7 +76,7 @@ def load_spec(path) -> dict:
                 raise ValueError(f"{path}: unknown sweep parameter {k!r}; "
                                  f"known: {', '.join(SWEEPABLE)}")
             experiments.number(path, f"sweep parameter {k}", v)
-        plain = {k: v for k, v in p.items() if k != "belt_noise_sd"}
+        plain = _plain(p)
         try:
             validate_params(replace_params(exp.params(), **plain))
         except ValueError as err:
@@ -107,9 +108,14 @@ def rows_per_chunk(n_records: int, budget_mb: float) -> int:
     return int(max(1, min(4096, budget_mb * 2**20 // per_row)))
 
 
+def _plain(point) -> dict:
+    """A point's parameter changes (without ``belt_noise_sd``, which is the protocol's)."""
+    return {k: v for k, v in point.items() if k != "belt_noise_sd"}
+
+
 def _point_params(exp, keys, point):
     """Parameters (with the experiment's per-participant draws) and schedule of one point."""
-    plain = {k: v for k, v in point.items() if k != "belt_noise_sd"}
+    plain = _plain(point)
     params, schedule = exp.population(keys, **plain)
     if "belt_noise_sd" in point:
         if exp.protocol.noise is None:
@@ -185,6 +191,9 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
     })
     writing.write_json(manifest, man_path)
     keys_all = participant_keys(spec["seed"], P)
+    # The devices active at any point act in every chunk: one program for the whole sweep.
+    devices = tuple(name for name, d in dev.REGISTRY.items()
+                    if any(d.active(getattr(exp.params(**_plain(p)), d.field)) for p in points))
     from tqdm import tqdm
 
     for c, chunk in enumerate(tqdm(chunks, unit="chunk", disable=not progress)):
@@ -194,7 +203,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         t0 = time.perf_counter()
         keys, params, schedule = _batch(exp, chunk, keys_all, points)
         res = runner.run_population(keys, params, schedule, n_strides, TABLE_RECORDS,
-                                    spec["record_every"])
+                                    spec["record_every"], devices=devices)
         df = res.table(exp.protocol)
         row_idx = df["participant"].to_numpy()
         df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])

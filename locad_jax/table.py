@@ -22,8 +22,8 @@ _STRIDE0 = ("; NaN at stride 0, whose first stance began before the simulation (
 _P = ["odd step: nominal end-of-stance leg angle theta_end", "odd step: nominal mid-stance "
       "angular speed omega", "odd step: nominal push-off impulse P", "even step: nominal "
       "end-of-stance leg angle theta_end", "even step: nominal mid-stance angular speed omega",
-      "even step: nominal push-off impulse P", "even step: nominal lateral state y",
-      "even step: nominal state S"]
+      "even step: nominal push-off impulse P", "even step: nominal mid-stance foot position y_n",
+      "even step: nominal station-keeping integral S_n"]
 
 #: ``{column: (unit, description)}`` of ``strides.parquet`` (and of a sweep's parts).
 COLUMNS = {

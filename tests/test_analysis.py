@@ -112,3 +112,36 @@ def test_small_end_to_end_report(tmp_path):
     assert "Supplementary Table 1" in md and "perturbation size" in md
     assert (tmp_path / "comparisons.png").stat().st_size > 1000
     assert len(list((tmp_path / "groups").glob("*.parquet"))) == 2
+
+
+def _sweep_table(every):
+    """A one-point, one-participant sweep table recorded every ``every`` strides."""
+    s = np.arange(0, 200, every)
+    phase = np.where(s < 100, "baseline", "post-adaptation")
+    k = s - 100
+    sla = np.where(k < 0, 0.0, np.where(k < 2, 1.0, np.where(k < 8, 0.5, 0.0)))
+    return pd.DataFrame({"point": 0, "learning_rate": 1e-4, "participant": 0, "stride": s,
+                         "phase": phase, "step_length_asymmetry": sla, "energy_rate": 1.0,
+                         "fallen": False})
+
+
+def test_sensitivity_windows_count_strides_not_rows():
+    from locad_jax.analysis import sensitivity
+
+    for every in (1, 2):
+        m = sensitivity.point_measures(_sweep_table(every))
+        # First 8 strides of post-adaptation: 2 at 1.0 and 6 at 0.5, whatever is recorded.
+        assert m.after_effect.iloc[0] == pytest.approx(0.625)
+    with pytest.raises(ValueError, match="every stride"):
+        am.phase_matrix(_sweep_table(2), "post-adaptation", "step_length_asymmetry")
+
+
+def test_table_energy_rate_is_the_models():
+    from locad_jax import experiments as ex, measures, objective, runner
+
+    e = ex.get("classic-split-belt")
+    r = runner.run(e, 2, seed=1, n_strides=6, record=runner.TABLE_RECORDS)
+    df = r.table(e.protocol)
+    np.testing.assert_array_equal(df.energy_rate.to_numpy(),
+                                  np.asarray(r.records["f_energy"]).reshape(-1))
+    assert measures.energy_rate is objective.energy_rate   # one definition

@@ -85,3 +85,19 @@ def test_shipped_sweeps_are_valid():
     for f in files:
         spec = sweep.load_spec(f)
         assert spec["points"]
+
+
+def test_device_sweep_is_one_program_for_every_chunking(tmp_path):
+    """A point without the device runs the same program as the points with it, so its
+    numbers do not depend on which rows share its chunk."""
+    p = tmp_path / "exo.toml"
+    p.write_text('experiment = "exo-positive"\nparticipants = 2\nstrides = 8\n[grid]\n'
+                 '"exo.magnitude" = [0.0, 0.2]\n"exo.start_time" = [0.0]\n')
+    a = _sorted(sweep.load(sweep.run_sweep(p, tmp_path / "a", False, chunk_rows=1)
+                           and tmp_path / "a"))
+    b = _sorted(sweep.load(sweep.run_sweep(p, tmp_path / "b", False, chunk_rows=4)
+                           and tmp_path / "b"))
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    on, off = a[a["exo.magnitude"] == 0.2], a[a["exo.magnitude"] == 0.0]
+    assert (on.stride_frequency_hz.dropna().to_numpy()
+            != off.stride_frequency_hz.dropna().to_numpy()).all()

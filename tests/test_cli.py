@@ -2,6 +2,7 @@ import json
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from locad_jax import cli, experiments as ex, runner
 
@@ -52,3 +53,26 @@ def test_same_seed_same_numbers_at_any_population_chunking():
         np.testing.assert_allclose(whole.records[k],
                                    np.concatenate([p.records[k] for p in parts]), rtol=1e-12,
                                    atol=1e-14)
+
+
+def test_locad_params_lists_the_tree(capsys):
+    assert cli.main(["params"]) == 0
+    out = capsys.readouterr().out
+    for name in ("learning_rate", "exo.magnitude", "exo_delayed.start_time", "gains"):
+        assert name in out
+    assert "[0.0, 1.0]" in out and "(2, 4)" in out
+
+
+def test_set_reads_names_and_shapes_from_the_tree():
+    sets = cli.parse_sets(["exo.magnitude=0.2", "gains=" + ",".join(["0.5"] * 8)])
+    assert sets["exo.magnitude"] == 0.2 and np.shape(sets["gains"]) == (2, 4)
+    with pytest.raises(ValueError, match="gains: expected 8"):
+        cli.parse_sets(["gains=1,2"])
+    with pytest.raises(ValueError, match="unknown parameter"):
+        cli.parse_sets(["exo.magnitud=1"])
+
+
+def test_shipped_sweeps_run_by_name(capsys):
+    assert cli.main(["sweep", "no-such-sweep"]) == 2
+    err = capsys.readouterr().err
+    assert "learning-rate" in err and "no-such-sweep" in err

@@ -35,7 +35,8 @@ def phase_matrix(df: pd.DataFrame, phase: str, column: str):
     if sub.empty:
         raise ValueError(f"no strides in phase {phase!r}; phases: {sorted(df['phase'].unique())}")
     sub = sub.sort_values(["participant", "stride"])
-    if (sub.groupby("participant")["stride"].diff().dropna() != 1).any():
+    recorded = np.unique(df["stride"].to_numpy())
+    if np.any(np.diff(recorded) != 1):
         raise ValueError(f"phase {phase!r}: the table does not hold every stride (recorded "
                          "every k-th?); these measures count strides, use stride_window")
     groups = [g[column].to_numpy(np.float64) for _, g in sub.groupby("participant", sort=True)]

@@ -130,6 +130,12 @@ def _is_concrete(tree) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
+def active_devices(params) -> tuple:
+    """Names of the registered devices whose parameter group acts (traced groups count)."""
+    return tuple(d.name for d in dev.REGISTRY.values()
+                 if not _is_concrete(getattr(params, d.field)) or d.active(getattr(params, d.field)))
+
+
 def segments_needed(schedule: sch.BeltSchedule, n_events: int) -> int:
     """Segments per half step for the schedule's knots plus ``n_events`` device events.
 
@@ -153,8 +159,7 @@ def resolve(config: Config, schedule: sch.BeltSchedule, params) -> Config:
     Raises:
       ValueError: naming the field that cannot represent the inputs.
     """
-    active = tuple(d.name for d in dev.REGISTRY.values()
-                   if not _is_concrete(getattr(params, d.field)) or d.active(getattr(params, d.field)))
+    active = active_devices(params)
     devices = active if config.devices is None else config.devices
     missing = [name for name in active if name not in devices]
     if missing:

@@ -53,10 +53,6 @@ def flat_params(params: Params) -> dict:
     return {leaf.name: leaf.value for leaf in sp.leaves(params)}
 
 
-#: Allowed closed ranges by name (None: unbounded side), from the declarations.
-PARAM_RANGES = {name: (leaf.spec.lo, leaf.spec.hi) for name, leaf in specs().items()}
-
-
 def replace_params(params: Params, **changes) -> Params:
     """Copy of ``params`` with changes by dotted name (pass ``**{"exo.magnitude": 0.2}``)."""
     known = specs()

@@ -35,6 +35,7 @@ import pandas as pd
 
 from . import __version__, experiments, protocols, runner, writing
 from . import devices as dev
+from .config import active_devices
 from .params import broadcast, flat_params, replace_params, specs, validate_params
 from .schedule import BeltSchedule
 from .simulation import participant_keys
@@ -49,7 +50,7 @@ SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
 def load_spec(path) -> dict:
     """Read and validate a sweep spec; returns it with ``points`` (list of dicts).
 
-    Every point's values are checked against ``PARAM_RANGES`` here, before
+    Every point's values are checked against the parameter tree here, before
     anything runs or is written (ValueError: one line naming the file).
     """
     spec = experiments.read_toml(path)
@@ -192,8 +193,8 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
     writing.write_json(manifest, man_path)
     keys_all = participant_keys(spec["seed"], P)
     # The devices active at any point act in every chunk: one program for the whole sweep.
-    devices = tuple(name for name, d in dev.REGISTRY.items()
-                    if any(d.active(getattr(exp.params(**_plain(p)), d.field)) for p in points))
+    active = {name for p in points for name in active_devices(exp.params(**_plain(p)))}
+    devices = tuple(name for name in dev.REGISTRY if name in active)
     from tqdm import tqdm
 
     for c, chunk in enumerate(tqdm(chunks, unit="chunk", disable=not progress)):

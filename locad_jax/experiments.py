@@ -37,6 +37,13 @@ class Experiment(NamedTuple):
       learning_rate_spread: per-participant learning rate
         ``alpha (1 + spread n)``, ``n ~ N(0, 1)`` (the release's
         inter-participant variability).
+      config: static :class:`~locad_jax.config.Config` changes (components
+        such as ``objective``; switches), e.g. ``{"objective": "energy"}``.
+      varied: parameters drawn per participant, ``{name: (lo, hi)}``
+        uniform on [lo, hi) from the participant's key (e.g. a device's
+        initial phase spread over the cycle).
+      records: per-stride records beyond the table's own that this
+        experiment's columns need (see :data:`locad_jax.table.EXTRA_COLUMNS`).
     """
 
     name: str
@@ -47,6 +54,9 @@ class Experiment(NamedTuple):
     n_strides: int
     settings: dict
     learning_rate_spread: float = 0.0
+    config: dict = {}
+    varied: dict = {}
+    records: tuple = ()
 
     def params(self, **overrides) -> Params:
         """Default parameters with this experiment's settings and ``overrides``."""
@@ -68,6 +78,11 @@ class Experiment(NamedTuple):
             z = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1_000_001)))(keys)
             params = params._replace(
                 learning_rate=jnp.asarray(params.learning_rate) * (1.0 + self.learning_rate_spread * z))
+        from .params import replace_params
+
+        for j, (name, (lo, hi)) in enumerate(sorted(self.varied.items())):
+            u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 1_000_003 + j)))(keys)
+            params = replace_params(params, **{name: lo + (hi - lo) * u})
         belt_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1_000_002))(keys)
         schedule = pr.schedules(self.protocol, belt_keys)
         return params, schedule
@@ -77,7 +92,10 @@ class Experiment(NamedTuple):
         p = self.protocol
         return {"name": self.name, "alias": self.alias, "figure": self.figure,
                 "description": self.description, "n_strides": self.n_strides,
-                "settings": dict(self.settings), "learning_rate_spread": self.learning_rate_spread,
+                "settings": {k: _plain(v) for k, v in self.settings.items()},
+                "learning_rate_spread": self.learning_rate_spread, "config": _plain(self.config),
+                "varied": {k: list(v) for k, v in self.varied.items()},
+                "records": list(self.records),
                 "protocol": {"phases": [ph._asdict() for ph in p.phases], "ramp_s": p.ramp_s,
                              "leg_length": p.leg_length, "speeds_in": p.speeds_in,
                              "noise": None if p.noise is None else p.noise._asdict()}}
@@ -85,19 +103,36 @@ class Experiment(NamedTuple):
     @classmethod
     def from_dict(cls, d: dict) -> Experiment:
         """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings)."""
+        import numpy as np
+
         p = d["protocol"]
         protocol = pr.Protocol([pr.Phase(**ph) for ph in p["phases"]], float(p["ramp_s"]),
                                float(p["leg_length"]), p["speeds_in"],
                                None if p["noise"] is None else pr.BeltNoise(**p["noise"]))
+        settings = {k: np.asarray(v, float).tolist() if isinstance(v, list) else float(v)
+                    for k, v in d["settings"].items()}
+        config = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("config", {}).items()}
+        varied = {k: (float(lo), float(hi)) for k, (lo, hi) in d.get("varied", {}).items()}
         return cls(d["name"], d["alias"], d["figure"], d["description"], protocol,
-                   int(d["n_strides"]), {k: float(v) for k, v in d["settings"].items()},
-                   float(d["learning_rate_spread"]))
+                   int(d["n_strides"]), settings, float(d["learning_rate_spread"]), config,
+                   varied, tuple(d.get("records", ())))
 
     @property
     def tied(self) -> bool:
         """Whether the belts are tied throughout (stride frequency is the measure)."""
         k = self.protocol.knots()
         return bool((k[:, 1] == k[:, 2]).all())
+
+
+def _plain(v):
+    """JSON-ready copy of a setting or config value (tuples and arrays as lists)."""
+    import numpy as np
+
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (tuple, list, np.ndarray)):
+        return [_plain(x) for x in v]
+    return v.item() if isinstance(v, np.generic) else v
 
 
 def _e(name, alias, figure, description, protocol, n, spread=0.0, **settings):
@@ -249,6 +284,8 @@ def load_toml(path) -> Experiment:
         ramp_s = 10
         speeds_in = "m/s"            # or "nondim" (default)
         learning_rate_spread = 0.0
+        [config]                     # static switches (locad_jax.Config fields)
+        objective = "energy"
         [settings]                   # Params names (`locad params`)
         learning_rate = 2e-4
         exo = { magnitude = 0.2 }    # or "exo.magnitude" = 0.2
@@ -270,7 +307,7 @@ def load_toml(path) -> Experiment:
 
     d = read_toml(path)
     known = {"name", "description", "figure", "strides", "ramp_s", "speeds_in", "leg_length",
-             "learning_rate_spread", "settings", "phase"}
+             "learning_rate_spread", "settings", "phase", "config"}
     unknown = set(d) - known
     if unknown:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(known)}")
@@ -306,11 +343,22 @@ def load_toml(path) -> Experiment:
         for name, value in (v.items() if isinstance(v, dict) else [(None, v)]):
             key = k if name is None else f"{k}.{name}"
             settings[key] = number(path, f"[settings] {key}", value)
+    config = dict(d.get("config", {}))
+    if not isinstance(d.get("config", {}), dict):
+        raise ValueError(f"{path}: config: give a [config] table of Config fields")
+    from .config import Config
+
+    try:
+        Config(**config)
+    except TypeError as err:
+        raise ValueError(f"{path}: [config] {err}") from None
+    except ValueError as err:
+        raise ValueError(f"{path}: [config] {err}") from None
     exp = Experiment(str(d["name"]), "", str(d.get("figure", "user")),
                      str(d.get("description", "")), protocol,
                      number(path, "strides", d["strides"], integer=True, minimum=1), settings,
                      number(path, "learning_rate_spread", d.get("learning_rate_spread", 0.0),
-                            minimum=0))
+                            minimum=0), config)
     try:
         protocol.knots()
         validate_params(exp.params())
@@ -335,9 +383,13 @@ def markdown_table() -> str:
         sets = dict(e.settings)
         if e.learning_rate_spread:
             sets["learning_rate_spread"] = e.learning_rate_spread
+        sets.update({f"config {k}": v for k, v in e.config.items()})
+        sets.update({f"{k} per participant": f"uniform [{lo:g}, {hi:g})"
+                     for k, (lo, hi) in e.varied.items()})
         if e.protocol.noise is not None:
             sets["belt noise"] = f"{e.protocol.noise.sd_mps} m/s every {e.protocol.noise.dt_s} s"
         s = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}: {v}" for k, v in sets.items())
+        s = s.replace("|", "\\|")
         lines.append(f"| `{e.name}` | `{e.alias}` | {e.figure} | {e.n_strides} | "
                      f"{e.description} | {s or '-'} |")
     return "\n".join(lines) + "\n"

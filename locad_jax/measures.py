@@ -107,7 +107,8 @@ def per_stride(records: dict, leg_length: float = C.LEG_LENGTH) -> dict:
     Returns a dict of (N,) arrays: ``step_length_odd``, ``step_length_even``,
     ``step_length_asymmetry`` (faster belt), ``step_length_asymmetry_belt1fast``,
     ``step_time_asymmetry`` (eq. 9), ``step_time_asymmetry_release``,
-    ``stride_frequency_hz``, ``energy_rate``, ``metabolic_rate_calorimetry``.
+    ``stride_frequency_hz``, ``stride_period`` (s), ``energy_rate``,
+    ``metabolic_rate_calorimetry``.
     """
     th, vb, st = records["theta_end"], records["v_belt"], records["stance_time"]
     D = step_lengths(th)
@@ -122,6 +123,7 @@ def per_stride(records: dict, leg_length: float = C.LEG_LENGTH) -> dict:
         "step_time_asymmetry": sta,
         "step_time_asymmetry_release": -sta,
         "stride_frequency_hz": stride_frequency(st) / unit,
+        "stride_period": jnp.sum(records["step_time"], axis=-1) * unit,
         "energy_rate": rate,
         "metabolic_rate_calorimetry": calorimetry(rate, records["t_end"],
                                                   CALORIMETRY_TAU_S / unit),

@@ -69,7 +69,8 @@ def block_index(n_rows: int) -> list:
 
 def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                    record=TABLE_RECORDS, record_every: int = 1,
-                   progress: bool = False, devices: tuple | None = None) -> PopulationRun:
+                   progress: bool = False, devices: tuple | None = None,
+                   config: dict | None = None) -> PopulationRun:
     """Simulate a population (one row per key) in blocks of rows and chunks of strides.
 
     Every block has :data:`BLOCK_ROWS` rows (the last padded with copies of a
@@ -88,6 +89,8 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
       devices: the devices in use (``Config.devices``), or None: those active
         in ``params``. A sweep names them for all its points, so that every
         chunk runs the same program.
+      config: further static :class:`Config` changes (an experiment's
+        ``config``: objective, sensing, switches).
     """
     from tqdm import tqdm
 
@@ -99,8 +102,9 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
               for ix in block_index(n_rows)]
     chunk = chunk_size(n_strides, record_every)
+    extra = dict(config or {})
     cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk),
-                     devices=devices)
+                     devices=devices, **extra)
     carries = [init_population_carry(s, cfg, BLOCK_ROWS, params=p) for _, p, s in blocks]
     recs, strides = [[] for _ in blocks], []
     t0 = time.perf_counter()
@@ -111,7 +115,7 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
             step = min(chunk, n_strides - done)
             if step != cfg.n_strides:
                 cfg = config_for(params, schedule, step, record,
-                                 record_every=min(record_every, step), devices=devices)
+                                 record_every=min(record_every, step), devices=devices, **extra)
             for b, (k, p, s) in enumerate(blocks):
                 res = simulate_population(k, p, s, cfg, carry=carries[b])
                 carries[b] = res.carry
@@ -145,9 +149,10 @@ def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None
       overrides: parameter changes (``Params`` names); validated.
       progress: show a progress bar.
       first: index of the first participant.
-      record: records to keep.
+      record: records to keep (the experiment's own ``records`` are added).
     """
     keys = participant_keys(seed, participants, start=first)
     params, schedule = exp.population(keys, **(overrides or {}))
+    record = tuple(record) + tuple(r for r in exp.records if r not in record)
     return run_population(keys, params, schedule, n_strides or exp.n_strides, record,
-                          progress=progress)
+                          progress=progress, config=exp.config)

@@ -203,8 +203,9 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
             continue
         t0 = time.perf_counter()
         keys, params, schedule = _batch(exp, chunk, keys_all, points)
-        res = runner.run_population(keys, params, schedule, n_strides, TABLE_RECORDS,
-                                    spec["record_every"], devices=devices)
+        record = TABLE_RECORDS + tuple(r for r in exp.records if r not in TABLE_RECORDS)
+        res = runner.run_population(keys, params, schedule, n_strides, record,
+                                    spec["record_every"], devices=devices, config=exp.config)
         df = res.table(exp.protocol)
         row_idx = df["participant"].to_numpy()
         df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])

@@ -51,6 +51,8 @@ COLUMNS = {
     "step_time_asymmetry_release": ("non-dim", "the release's sign, -step_time_asymmetry"
                                     + _STRIDE0),
     "stride_frequency_hz": ("Hz", "1/(stance time on belt 1 + stance time on belt 2)" + _STRIDE0),
+    "stride_period": ("s", "duration of the stride's two steps, mid-stance to mid-stance "
+                           "(defined from stride 0, unlike stride_frequency_hz)"),
     "energy_rate": (_NONDIM_POWER, "metabolic energy of the stride's two steps divided by "
                                    "their duration"),
     "metabolic_rate_calorimetry": (_NONDIM_POWER, "energy_rate through a 44 s first-order lag "
@@ -64,6 +66,10 @@ COLUMNS = {
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
+
+#: Columns of optional records (an experiment's ``records``): ``{record: fn}`` with
+#: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
+EXTRA_COLUMNS = {}
 
 #: Description of a sweep's grid-parameter columns.
 GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter at the point "
@@ -132,6 +138,10 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
     }
     for k, v in derived.items():
         cols[k] = np.asarray(v).reshape(-1)
+    for rec, fn in EXTRA_COLUMNS.items():
+        if rec in records:
+            for k, v in fn(np.asarray(records[rec])).items():
+                cols[k] = np.asarray(v, float).reshape(-1)
     cols["cost"] = np.asarray(records["J"]).reshape(-1)
     p = np.asarray(records["p_good"]).reshape(P * R, 8)
     for j in range(8):

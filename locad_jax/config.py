@@ -17,13 +17,13 @@ import jax
 import numpy as np
 
 from . import devices as dev
-from . import objective, schedule as sch, sensing
+from . import memory, objective, schedule as sch, sensing
 
 RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
     "memory_M", "memory_e", "memory_cos", "v_belt", "theta_end", "push_off", "step_time",
     "first_half_time", "stance_time", "step_energy", "work_pushoff", "work_heelstrike",
-    "fallen",
+    "fallen", "foot_mass",
 )
 MEMORY_DERIVATIVES = ("forward", "exact")
 #: Longest half step the segment count allows for (non-dimensional; a normal one lasts ~0.85).
@@ -49,6 +49,8 @@ class Config:
         belt (the release uses the push-off belt).
       objective: name in :data:`locad_jax.objective.REGISTRY`.
       sensing: name in :data:`locad_jax.sensing.REGISTRY`.
+      context: the memory's context, a name in :data:`locad_jax.memory.CONTEXTS`
+        ("belt_speeds": the release; "foot_mass": the added foot masses).
       devices: names in :data:`locad_jax.devices.REGISTRY` that act, or
         None: the ones whose parameters are active (derived by :func:`resolve`).
       segments: time segments per half step (1 + events it can hold), or
@@ -68,6 +70,7 @@ class Config:
     physical_second_half: bool = False
     objective: str = "energy_symmetry"
     sensing: str = "velocity_noise"
+    context: str = "belt_speeds"
     devices: tuple | None = None
     segments: int | None = None
     nodes: int = 12
@@ -89,6 +92,8 @@ class Config:
             bad("objective", f"must be one of {tuple(objective.REGISTRY)}")
         if self.sensing not in sensing.REGISTRY:
             bad("sensing", f"must be one of {tuple(sensing.REGISTRY)}")
+        if self.context not in memory.CONTEXTS:
+            bad("context", f"must be one of {tuple(memory.CONTEXTS)}")
         if self.devices is not None:
             object.__setattr__(self, "devices", tuple(self.devices))
             unknown = [d for d in self.devices if d not in dev.REGISTRY]

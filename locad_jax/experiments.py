@@ -233,6 +233,31 @@ _ALL = [
        "short abrupt split, washout, re-adaptation", pr.ROEMMICH_SHORT_ABRUPT, 1100),
 ]
 
+#: Mass added to foot 1 in the foot-mass experiments (body masses; 10% of the release's foot
+#: mass 0.05; the paper does not state it).
+FOOT_MASS_ADDED = 0.005
+
+
+def foot_mass_settings(protocol: pr.Protocol, added: float = FOOT_MASS_ADDED) -> dict:
+    """Settings that put ``added`` on foot 1 during the protocol's "adaptation" phase."""
+    (_, t_on, t_off), = [b for b in protocol.phase_bounds() if b[0] == "adaptation"]
+    return {"body.added_mass": [added, 0.0], "body.added_on": t_on, "body.added_off": t_off}
+
+
+_FM = pr.FOOT_MASS_TIED
+_FM_NOTE = (f"; {FOOT_MASS_ADDED:g} body masses on foot 1 (paper: unstated), memory context the "
+            "added mass")
+_ALL += [
+    Experiment("foot-mass", "", "Fig. 2b",
+               "tied belts, mass added to one foot then removed, energy only" + _FM_NOTE,
+               _FM, 2000, {**foot_mass_settings(_FM), "lambda_energy": 1.0, "nominal_energy": 0.068},
+               config={"objective": "energy", "context": "foot_mass"}, records=("foot_mass",)),
+    Experiment("foot-mass-symmetry", "", "Fig. 2b",
+               "tied belts, mass added to one foot then removed, energy plus a small asymmetry "
+               "cost" + _FM_NOTE, _FM, 2000, foot_mass_settings(_FM),
+               config={"context": "foot_mass"}, records=("foot_mass",)),
+]
+
 REGISTRY = {e.name: e for e in _ALL}
 ALIASES = {e.alias: e.name for e in _ALL}
 

@@ -4,17 +4,22 @@
 with slopes ``M`` (8, 2) and ``e`` (2,) learned by gradient descent on
 ``|p_good - p_mem|`` and ``|J - J_mem|``. Use of the memory is gated by a
 truncated cosine tuning with the negative gradient (paper Fig. 1d). The
-context (task parameters) is what :func:`sense_context` returns: today the
-two belt speeds; another context is a new function there and a new size of
-``M`` and ``e``.
+context (task parameters) is a registered :class:`Context`
+(``Config.context``): ``belt_speeds`` (the release: the two belt speeds,
+anchor ``C.CONTEXT_ANCHOR``) or ``foot_mass`` (the added foot masses that
+are on, :func:`locad_jax.swing.added`, anchor no added mass; paper Methods
+"for the added leg mass study, we used the added leg mass as the task
+parameter"). Both are (2,), so ``M`` is (8, 2) and ``e`` (2,); a context of
+another size also changes :func:`init`.
 """
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from . import constants as C
-from . import safe
+from . import safe, schedule as sch, swing
 
 FD_STEP = 1e-4
 
@@ -33,9 +38,30 @@ def init(c0) -> MemoryState:
                        jnp.asarray(c0, jnp.float64))
 
 
-def sense_context(v_belt, z, params):
-    """Step 13: the context sensed at a stride's end, ``v_belt (1 + s_mult z)``: (2,)."""
-    return v_belt * (1.0 + params.energy_noise_mult * z)
+def sense_context(value, z, params):
+    """Step 13: the context sensed at a stride's end, ``value (1 + s_mult z)``: (2,)."""
+    return value * (1.0 + params.energy_noise_mult * z)
+
+
+class Context(NamedTuple):
+    """A registered memory context (static).
+
+    Attributes:
+      name: its ``Config.context`` name.
+      value: ``value(schedule, t, params) -> (2,)`` the true context at time ``t``.
+      anchor: (2,) the context of the memory's nominal controller ``p_default``.
+    """
+
+    name: str
+    value: Callable
+    anchor: np.ndarray
+
+
+#: Registered memory contexts.
+CONTEXTS = {c.name: c for c in (
+    Context("belt_speeds", lambda schedule, t, params: sch.speeds(schedule, t), C.CONTEXT_ANCHOR),
+    Context("foot_mass", lambda schedule, t, params: swing.added(params.body, t), np.zeros(2)),
+)}
 
 
 class MemoryUse(NamedTuple):
@@ -48,13 +74,14 @@ class MemoryUse(NamedTuple):
     cos_defined: jnp.ndarray  # () bool
 
 
-def recall(M, e, c, p_default, J0):
-    """Memory's controller (8,) and cost () at context ``c`` (2,)."""
-    dc = c - jnp.asarray(C.CONTEXT_ANCHOR)
+def recall(M, e, c, p_default, J0, anchor=C.CONTEXT_ANCHOR):
+    """Memory's controller (8,) and cost () at context ``c`` (2,) (``anchor``: the context's)."""
+    dc = c - jnp.asarray(anchor)
     return p_default + M @ dc, J0 + jnp.dot(e, dc)
 
 
-def use(state: MemoryState, p_good, g, p_default, params, last_J=None) -> MemoryUse:
+def use(state: MemoryState, p_good, g, p_default, params, last_J=None,
+        anchor=C.CONTEXT_ANCHOR) -> MemoryUse:
     """Steps 3-4: memory step ``dm = rate_eff (p_mem - p_good)`` toward the recalled controller.
 
     ``rate_eff = alpha_m ((1 + cos)/2)^power``, 0 when ``cos < 0``, ``alpha_m``
@@ -62,7 +89,7 @@ def use(state: MemoryState, p_good, g, p_default, params, last_J=None) -> Memory
     (energy gate), no step is taken when ``last_J < J_mem``.
     """
     rate, power = params.memory_rate, params.cosine_power
-    pm, Jm = recall(state.M, state.e, state.c, p_default, params.nominal_energy)
+    pm, Jm = recall(state.M, state.e, state.c, p_default, params.nominal_energy, anchor)
     d = pm - p_good
     den = safe.norm(d) * safe.norm(g)
     defined = den > 0
@@ -74,14 +101,14 @@ def use(state: MemoryState, p_good, g, p_default, params, last_J=None) -> Memory
     return MemoryUse(dm=r * d, p_mem=pm, J_mem=Jm, cos=cos, cos_defined=defined)
 
 
-def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool):
+def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool, anchor=C.CONTEXT_ANCHOR):
     """Derivatives of ``|p_good - p_mem|`` in M (8, 2) and ``|J - J_mem|`` in e (2,).
 
     Forward differences with step 1e-4 on each entry (the release), or the
     exact derivative (``exact=True``; 0 where the norm is 0).
     """
-    dc = c - jnp.asarray(C.CONTEXT_ANCHOR)
-    pm, Jm = recall(M, e, c, p_default, J0)
+    dc = c - jnp.asarray(anchor)
+    pm, Jm = recall(M, e, c, p_default, J0, anchor)
     r = p_good - pm
     q = J - Jm
     if exact:
@@ -97,7 +124,8 @@ def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool):
     return dM, de
 
 
-def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exact: bool):
+def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exact: bool,
+         anchor=C.CONTEXT_ANCHOR):
     """Step 12: memory formation after stride ``i`` (only if ``i >= 1`` and the stride
     was better than remembered, ``J < J_mem``, or the memory pointed away, ``cos < 0``).
 
@@ -105,6 +133,6 @@ def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exa
     """
     form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
     dM, de = loss_gradients(state.M, state.e, state.c, p_good, J, p_default,
-                            params.nominal_energy, exact)
+                            params.nominal_energy, exact, anchor)
     rate = jnp.where(form, params.memory_formation_rate, 0.0)
     return state._replace(M=state.M - rate * dM, e=state.e - rate * de)

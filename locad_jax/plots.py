@@ -11,6 +11,17 @@ from . import constants as C
 from . import writing
 
 
+#: Extra panels, drawn (below the first two) when their trigger column is in the table:
+#: ``(trigger column, columns to plot, y label)``.
+EXTRA_PANELS = [
+    ("foot_mass_1", ("foot_mass_1", "foot_mass_2"), "foot mass\n(body masses)"),
+    ("foot_mass_1", ("step_length_asymmetry",), "step length asymmetry,\n(loaded - unloaded)/\n"
+                                                 "(loaded + unloaded)"),
+    ("foot_mass_1", ("step_time_asymmetry",), "step time asymmetry\n(stance, eq. 9),\n"
+                                               "(loaded - unloaded)/(sum)"),
+]
+
+
 def _band(ax, df, col, color, **kw):
     q = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
     ax.fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.3, lw=0)
@@ -61,8 +72,9 @@ def save_panels(df, exp, path, overrides=None):
     walking = df[~df.fallen]
     n_part = df.participant.nunique()
     fall_at = df[df.fallen].groupby("participant")["stride"].min()
-    fig, axes = plt.subplots(3 + bool(len(fall_at)), 1, figsize=(8, 2.2 * (3 + bool(len(fall_at)))
-                                                                 + 1.2), sharex=True)
+    extra = [(cols, label) for trigger, cols, label in EXTRA_PANELS if trigger in df.columns]
+    n_ax = 3 + len(extra) + bool(len(fall_at))
+    fig, axes = plt.subplots(n_ax, 1, figsize=(8, 2.2 * n_ax + 1.2), sharex=True)
     su = C.speed_unit(exp.protocol.leg_length)
     speeds = walking.assign(belt1=-walking.v_belt1 * su, belt2=-walking.v_belt2 * su)
     _band(axes[0], speeds, "belt1", "C0", label="belt 1")
@@ -79,16 +91,27 @@ def save_panels(df, exp, path, overrides=None):
         axes[1].axhline(0, color="0.5", lw=0.5)
         axes[1].set_ylabel("step length asymmetry,\n(fast - slow)/(fast + slow)\n(non-dim)",
                            fontsize=8)
-    _band(axes[2], walking, "metabolic_rate_calorimetry", "C3")
-    axes[2].set_ylabel("metabolic rate,\ncalorimetry (non-dim,\nM g^1.5 L^0.5)", fontsize=8)
+    for j, (cols, label) in enumerate(extra):
+        ax = axes[2 + j]
+        for c, col in enumerate(cols):
+            _band(ax, walking, col, f"C{4 + c}", label=col, ls="-" if c == 0 else "--")
+        if len(cols) > 1:
+            ax.legend(loc="best", fontsize=7, ncol=len(cols))
+            ax.margins(y=0.3)
+        else:
+            ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_ylabel(label, fontsize=8)
+    k = 2 + len(extra)
+    _band(axes[k], walking, "metabolic_rate_calorimetry", "C3")
+    axes[k].set_ylabel("metabolic rate,\ncalorimetry (non-dim,\nM g^1.5 L^0.5)", fontsize=8)
     if len(fall_at):
         alive = (~df.fallen).groupby(df.stride).sum()
-        axes[3].step(alive.index, alive.to_numpy(), where="post", color="k", lw=1)
-        axes[3].plot(fall_at.to_numpy(), [-0.1 * n_part] * len(fall_at), "|", color="C3",
-                     ms=8, label="a fall")
-        axes[3].set_ylim(-0.2 * n_part, 1.1 * n_part)
-        axes[3].set_ylabel("participants\nwalking")
-        axes[3].legend(loc="lower left", fontsize=7)
+        axes[k + 1].step(alive.index, alive.to_numpy(), where="post", color="k", lw=1)
+        axes[k + 1].plot(fall_at.to_numpy(), [-0.1 * n_part] * len(fall_at), "|", color="C3",
+                         ms=8, label="a fall")
+        axes[k + 1].set_ylim(-0.2 * n_part, 1.1 * n_part)
+        axes[k + 1].set_ylabel("participants\nwalking")
+        axes[k + 1].legend(loc="lower left", fontsize=7)
     axes[-1].set_xlabel("stride")
     _phases(axes[0], axes, df)
     sets = ", ".join(f"{k}={v:g}" for k, v in (overrides or {}).items())

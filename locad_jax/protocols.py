@@ -302,6 +302,11 @@ EXO_TIED = Protocol([_P(15, -0.35, label="baseline"), _P(12, -0.35, label="basel
                      _P(27, -0.35, label="exo on at 50 s"), _P(117, -0.35, label="exoskeleton")],
                     ramp_s=3.0)
 
+#: Tied belts at the default speed (paper Fig. 2b): the added foot mass (an experiment
+#: setting, ``body.added_*``) is worn during "adaptation". No ramps (the belts never change).
+FOOT_MASS_TIED = Protocol([_P(300, -0.35, label="baseline"), _P(900, -0.35, label="adaptation"),
+                           _P(900, -0.35, label="post-adaptation")], ramp_s=0.0)
+
 #: The release's Roemmich ramps last 3 time units, 3 sqrt(L/g)^-1 s (about 9.64 s).
 ROEMMICH_RAMP_S = 3.0 / C.time_unit()
 _R = dict(ramp_s=ROEMMICH_RAMP_S)

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from . import constants as C
-from . import controller, learner, memory, objective, schedule as sch, sensing, walker
+from . import controller, learner, memory, objective, schedule as sch, sensing, swing, walker
 from .config import Config
 from .learner import LearnerState
 from .memory import MemoryState
@@ -43,6 +43,7 @@ class Carry(NamedTuple):
       sensing: state of the sensing path (``()`` for the release's).
       objective: state of the objective (``()`` for the release's).
       devices: tuple of device states, in ``Config.devices`` order.
+      swing: state of the swing foot's dynamics (:mod:`locad_jax.swing`).
       last_J: () sensed cost of the last stride (inf before the first).
       prev_t2: () second-half time of the last step (NaN at the start).
       fallen: () bool; fall_stride: () int32, 0-based stride of the fall or -1.
@@ -57,6 +58,7 @@ class Carry(NamedTuple):
     sensing: tuple
     objective: tuple
     devices: tuple
+    swing: swing.SwingState
     last_J: jnp.ndarray
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
@@ -75,26 +77,31 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, param
     t0 = jnp.asarray(t0, dtype=jnp.float64)
     return Carry(
         i=jnp.asarray(0, jnp.int32), t=t0, s=s0, p_good=p0,
-        learner=learner.init(config.window), memory=memory.init(sch.speeds(schedule, t0)),
+        learner=learner.init(config.window),
+        memory=memory.init(memory.CONTEXTS[config.context].value(schedule, t0, params)),
         sensing=sensing.REGISTRY[config.sensing].init(params),
         objective=objective.REGISTRY[config.objective].init(params),
         devices=tuple(d.init(getattr(params, d.field), p0) for d in config.device_list),
+        swing=swing.init(p0),
         last_J=jnp.asarray(jnp.inf, jnp.float64), prev_t2=jnp.asarray(jnp.nan, jnp.float64),
         fallen=jnp.asarray(False), fall_stride=jnp.asarray(-1, jnp.int32),
     )
 
 
-def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: Config,
-                    sense_state, device_states):
+def walk_stride(s, p_try, t, params: Params, z_velocity, schedule, config: Config,
+                sense_state, device_states, swing_state):
     """The walker's two steps of a stride with controller ``p_try`` (8,).
 
     Each step: the sensing path observes, the controller chooses the
-    controls, the devices give their stance forces, the plant steps.
+    controls, the swing foot lands (:mod:`locad_jax.swing`), the devices
+    give their stance forces, the plant steps. The feet's masses are those
+    of the stride's start time.
 
     Returns:
-      ``(s_next (5,), outs, sense_state, device_states)`` with ``outs`` a
-      :class:`~locad_jax.walker.StepOut` of (2,) arrays (odd, even step).
+      ``(s_next (5,), outs, sense_state, device_states, swing_state)`` with
+      ``outs`` a :class:`~locad_jax.walker.StepOut` of (2,) arrays (odd, even step).
     """
+    masses = swing.foot_masses(params.body, t)
     gains = params.gains * params.gain_scaling
     zero = jnp.zeros((), dtype=p_try.dtype)
     noms = (jnp.concatenate([p_try[0:3], jnp.stack([zero, zero])]), p_try[3:8])
@@ -106,21 +113,34 @@ def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: C
         v_stance = sch.speed(schedule, t, 0 if odd else 1)
         sense_state, obs = path.observe(sense_state, s, v_stance, z_velocity[k], params)
         u = controller.controls(obs, noms[k], gains)
+        m_step = swing.step_masses(masses, odd)
+        u, swing_state = swing.land(swing_state, u, m_step[0])
         forces = tuple(d.stance(g, st, u.theta_end) for d, g, st in zip(devs, groups, device_states))
-        s, o = walker.step(s, u, t, odd, walker.Environment(schedule, forces), noms[k][3], config)
+        s, o = walker.step(s, u, t, odd, walker.Environment(schedule, forces, m_step),
+                           noms[k][3], config)
         device_states = tuple(d.update(g, st, u.theta_end)
                               for d, g, st in zip(devs, groups, device_states))
         t = o.t_midstance
         outs.append(o)
     outs = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), *outs)
+    return s, outs, sense_state, device_states, swing_state
+
+
+def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: Config,
+                    sense_state, device_states):
+    """:func:`walk_stride` from the swing's initial state:
+    ``(s_next (5,), outs, sense_state, device_states)``."""
+    s, outs, sense_state, device_states, _ = walk_stride(
+        s, p_try, t, params, z_velocity, schedule, config, sense_state, device_states,
+        swing.init(C.DEFAULT_P))
     return s, outs, sense_state, device_states
 
 
 def walk(s, p_try, t, params: Params, z_velocity, schedule, config: Config):
     """One stride's two steps from fresh sensing and device states: ``(s_next (5,), outs)``."""
     fresh = init_carry(schedule, config, params=params)
-    s, outs, _, _ = walk_components(s, p_try, t, params, z_velocity, schedule, config,
-                                    fresh.sensing, fresh.devices)
+    s, outs, _, _, _ = walk_stride(s, p_try, t, params, z_velocity, schedule, config,
+                                   fresh.sensing, fresh.devices, fresh.swing)
     return s, outs
 
 
@@ -132,14 +152,16 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     xi = params.exploration * z.explore
     dg = learner.propose(carry.learner, params)
     # 3-4. Memory use.
+    ctx = memory.CONTEXTS[config.context]
     mu = memory.use(carry.memory, carry.p_good, carry.learner.g, p_default, params,
-                    carry.last_J if config.energy_gate else None)
+                    carry.last_J if config.energy_gate else None, ctx.anchor)
     # 5. New controller and the one tried.
     p_good = carry.p_good + mu.dm + dg
     p_try = p_good + xi
     # 6. Walk one stride.
-    s_next, outs, sense_state, dev_states = walk_components(
-        carry.s, p_try, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices)
+    s_next, outs, sense_state, dev_states, swing_state = walk_stride(
+        carry.s, p_try, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices,
+        carry.swing)
     # 7. Cost, as sensed.
     obj_state, J_true = objective.REGISTRY[config.objective].cost(carry.objective, outs, params)
     J = objective.sensed(J_true, z.energy_mult, z.energy_add, params)
@@ -152,11 +174,11 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                       config.memory_derivative == "exact")
     # 13. Next context, sensed at the stride's end.
     t_end = outs.t_midstance[1]
-    mem = mem._replace(c=memory.sense_context(sch.speeds(schedule, t_end), z.context, params))
+    mem = mem._replace(c=memory.sense_context(ctx.value(schedule, t_end, params), z.context, params))
 
     new = Carry(
         i=i + 1, t=t_end, s=s_next, p_good=p_good, learner=learn, memory=mem,
-        sensing=sense_state, objective=obj_state, devices=dev_states, last_J=J,
+        sensing=sense_state, objective=obj_state, devices=dev_states, swing=swing_state, last_J=J,
         prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride,
     )
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
@@ -173,7 +195,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         v_belt=sch.speeds(schedule, carry.t), theta_end=outs.theta_end, push_off=outs.push_off,
         step_time=outs.step_time, first_half_time=outs.first_half_time, stance_time=stance,
         step_energy=outs.energy, work_pushoff=outs.work_pushoff,
-        work_heelstrike=outs.work_heelstrike,
+        work_heelstrike=outs.work_heelstrike, foot_mass=swing.foot_masses(params.body, carry.t),
     )
     rec = {k: jnp.where(stop, jnp.nan, v) for k, v in rec.items() if k in config.record}
     if "fallen" in config.record:

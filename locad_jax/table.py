@@ -63,13 +63,21 @@ COLUMNS = {
                        "column except participant and stride is NaN and phase is 'fallen'"),
     **{f"p_{j + 1}": ("non-dim", f"controller feedforward term {j + 1} after the stride's "
                                  f"update ({d})") for j, d in enumerate(_P)},
+    "foot_mass_1": ("body masses", "foot-mass experiments: mass of foot 1 (swings in even steps, "
+                                   "so its step is step_length_even) during the stride; the "
+                                   "experiments load foot 1, so on their tied belts "
+                                   "step_length_asymmetry and step_time_asymmetry are relative to "
+                                   "the loaded leg, (loaded - unloaded)/(loaded + unloaded)"),
+    "foot_mass_2": ("body masses", "foot-mass experiments: mass of foot 2 (swings in odd steps)"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
 
 #: Columns of optional records (an experiment's ``records``): ``{record: fn}`` with
 #: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
-EXTRA_COLUMNS = {}
+EXTRA_COLUMNS = {
+    "foot_mass": lambda m: {"foot_mass_1": m[..., 0], "foot_mass_2": m[..., 1]},
+}
 
 #: Description of a sweep's grid-parameter columns.
 GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter at the point "

@@ -23,10 +23,14 @@ class Environment(NamedTuple):
       schedule: the belt schedule.
       forces: stance forces of the devices for this step (see
         :mod:`locad_jax.devices.base`); ``()`` without devices.
+      foot_mass: ``(swing foot, stance foot)`` masses of this step (body
+        masses; :func:`locad_jax.swing.step_masses`), pricing the swing
+        cost's first and second half; None: the release's ``C.FOOT_MASS``.
     """
 
     schedule: sch.BeltSchedule
     forces: tuple = ()
+    foot_mass: tuple | None = None
 
 
 class StepOut(NamedTuple):
@@ -48,9 +52,9 @@ class StepOut(NamedTuple):
     fallen: jnp.ndarray          # bool
 
 
-def swing_cost(T, v_start, v_end):
-    """Swing cost of moving the foot from speed ``v_start`` to ``v_end`` in ``T``."""
-    f = C.FOOT_MASS * (v_end - v_start) / (T * T)
+def swing_cost(T, v_start, v_end, foot_mass=C.FOOT_MASS):
+    """Swing cost of moving a foot of mass ``foot_mass`` from speed ``v_start`` to ``v_end`` in ``T``."""
+    f = foot_mass * (v_end - v_start) / (T * T)
     return C.SWING_COEF * jnp.sqrt(f * f + C.SWING_EPS ** 2)
 
 
@@ -105,8 +109,9 @@ def step(state, controls: Controls, t0, step_odd: bool, env: Environment, nomina
     S_new = S + (y_m - nominal_y)
     v_AC = (y_hs - y) / T1
     v_BD = (y_m - y_e) / T2
-    C1 = swing_cost(T1, v_sw, v_AC)
-    C3 = swing_cost(T2, vpE, v_BD)
+    m_swing, m_stance = (C.FOOT_MASS, C.FOOT_MASS) if env.foot_mass is None else env.foot_mass
+    C1 = swing_cost(T1, v_sw, v_AC, m_swing)
+    C3 = swing_cost(T2, vpE, v_BD, m_stance)
     E = C.B_POS * W_po + C.B_NEG * W_hs + C1 + C3
 
     new_state = jnp.stack([jnp.zeros_like(theta), omega_m, y_m, S_new, v_BD])

@@ -1,0 +1,202 @@
+"""Foot mass (paper Fig. 2b): the swing component, its parameters, context and claims.
+
+Conventions: the foot-mass experiments load foot 1, which swings and lands in
+even steps, so on their tied belts ``step_length_asymmetry`` is
+``(D_loaded - D_unloaded) / (D_loaded + D_unloaded)`` (see docs/beyond/foot-mass.md).
+"""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locad_jax as lj
+from locad_jax import cli, controller, experiments, memory, measures, runner, sensing, strides
+from locad_jax import constants as C
+from locad_jax import protocols as pr
+from locad_jax import schedule as sch, swing, walker
+from locad_jax.params import as_arrays, replace_params, validate_params
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+TIED = pr.Protocol([pr.Phase(120, -0.35, -0.35, "tied")]).schedule()
+
+
+# --- equal default masses: the release's walker, bitwise ---------------------
+
+def test_step_at_default_masses_is_the_release_walker_bitwise():
+    """A step through the swing component (foot masses of the default body, traced) equals
+    the release's plant step (the controller's angle is the step's, swing cost with
+    C.FOOT_MASS), for controls and a state off nominal."""
+    cfg = lj.resolve(lj.Config(), TIED, lj.Params())
+    pa = as_arrays(lj.Params())
+    s = jnp.asarray(C.INITIAL_STATE) + jnp.asarray([0.0, 0.01, 0.02, 0.0, 0.0])
+    u = controller.Controls(jnp.asarray(0.35), jnp.asarray(0.16))
+
+    def both(s, u, pa, odd):
+        m = swing.step_masses(swing.foot_masses(pa.body, jnp.asarray(0.0)), odd)
+        landed, _ = swing.land(swing.init(C.DEFAULT_P), u, m[0])
+        new = walker.step(s, landed, jnp.asarray(0.0), odd, walker.Environment(TIED, (), m),
+                          jnp.asarray(0.0), cfg)
+        release = walker.step(s, u, jnp.asarray(0.0), odd, walker.Environment(TIED, ()),
+                              jnp.asarray(0.0), cfg)
+        return new, release
+
+    (x1, o1), (x2, o2) = jax.jit(both, static_argnums=3)(s, u, pa, True)   # even: the run below
+    np.testing.assert_array_equal(x1, x2)
+    for f in walker.StepOut._fields:
+        np.testing.assert_array_equal(getattr(o1, f), getattr(o2, f), err_msg=f)
+
+
+def test_learning_run_at_defaults_equals_the_release_bitwise():
+    """A short learning run (tied then split belts, memory and learner on) equals the
+    release's code (data written by tests/data/make_foot_mass_release.py from the commit
+    before this component), with the foot-mass group at its defaults set explicitly."""
+    make = _release_run()
+    ref = np.load(os.path.join(DATA, "foot_mass_release.npz"))
+    params = replace_params(lj.Params(), **cli.parse_sets(["body.foot_mass=0.05,0.05",
+                                                           "body.added_mass=0,0"]))
+    got = make.run(params)
+    for k in make.FIELDS:
+        np.testing.assert_array_equal(got[k], ref[k], err_msg=k)
+
+
+# --- parameters, validation, context -------------------------------------------
+
+def test_set_of_the_per_leg_foot_mass():
+    sets = cli.parse_sets(["body.foot_mass=0.05,0.07", "body.added_mass=0.01,0"])
+    p = replace_params(lj.Params(), **sets)
+    np.testing.assert_array_equal(p.body.foot_mass, [0.05, 0.07])
+    np.testing.assert_array_equal(p.body.added_mass, [0.01, 0.0])
+    validate_params(p)
+    with pytest.raises(ValueError, match="body.foot_mass.*2 comma-separated"):
+        cli.parse_sets(["body.foot_mass=0.05"])
+    assert "body.foot_mass" in lj.params.describe()
+
+
+@pytest.mark.parametrize("name, value, match", [
+    ("body.foot_mass", [0.05, -0.01], r"'body.foot_mass'=\[0.05, -0.01\] is out of its allowed range \[0.005, 0.2\]"),
+    ("body.foot_mass", [0.05, 0.05, 0.05], r"'body.foot_mass': expected shape \(2,\)"),
+    ("body.added_mass", [0.2, 0.0], r"'body.added_mass'.*allowed range \[0.0, 0.1\]"),
+    ("body.added_on", -1.0, r"'body.added_on'.*allowed range \[0.0, inf\]"),
+    ("body.added_mass", [np.nan, 0.0], r"'body.added_mass': NaN"),
+])
+def test_validation_names_the_field_and_range(name, value, match):
+    with pytest.raises(ValueError, match=match):
+        validate_params(replace_params(lj.Params(), **{name: value}))
+
+
+def test_config_context_is_validated():
+    with pytest.raises(ValueError, match=r"config context='speed': must be one of \('belt_speeds', 'foot_mass'\)"):
+        lj.Config(context="speed")
+
+
+def test_foot_masses_and_context_over_time():
+    body = replace_params(lj.Params(), **{"body.added_mass": [0.01, 0.0], "body.added_on": 10.0,
+                                          "body.added_off": 20.0}).body
+    for t, want in [(0.0, 0.0), (10.0, 0.01), (19.9, 0.01), (20.0, 0.0)]:
+        np.testing.assert_array_equal(swing.foot_masses(body, t), [0.05 + want, 0.05])
+        np.testing.assert_array_equal(
+            memory.CONTEXTS["foot_mass"].value(TIED, t, lj.Params(body=body)), [want, 0.0])
+    np.testing.assert_array_equal(memory.CONTEXTS["foot_mass"].anchor, [0.0, 0.0])
+    np.testing.assert_array_equal(memory.CONTEXTS["belt_speeds"].anchor, C.CONTEXT_ANCHOR)
+
+
+def test_landing_geometry():
+    """D = D_cmd - (1 - m0/m)(D_prev + D_cmd); bitwise the command at m = m0."""
+    st = swing.SwingState(jnp.asarray(0.64))
+    u = controller.Controls(jnp.asarray(0.33), jnp.asarray(0.15))
+    same, st0 = swing.land(st, u, jnp.asarray(C.FOOT_MASS))
+    assert same.theta_end == u.theta_end and same.push_off == u.push_off
+    heavy, st1 = swing.land(st, u, jnp.asarray(0.06))
+    D_cmd = 2 * np.sin(0.33)
+    want = D_cmd - (1 - 0.05 / 0.06) * (0.64 + D_cmd)
+    np.testing.assert_allclose(2 * np.sin(heavy.theta_end), want, rtol=1e-12)
+    np.testing.assert_allclose(st1.D_prev, want, rtol=1e-12)
+
+
+# --- the jump without learning ---------------------------------------------------
+
+def _release_run():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_release", os.path.join(
+        DATA, "make_foot_mass_release.py"))
+    make = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make)
+    return make
+
+
+def test_added_mass_jumps_step_length_asymmetry_without_learning():
+    """Learning and memory off, mass on foot 1 (then on foot 2) from t = 30 to 100 (strides
+    ~8 to ~27) on tied belts: the feedback controller alone walks asymmetrically at once.
+    (Same strides, window, records and knot times as the release run above, so the
+    compiled program is reused.)"""
+    make = _release_run()
+    k = make.schedule()
+    tied = sch.BeltSchedule(t=k.t, v=jnp.full_like(k.v, -0.35))
+    base = lj.Params(learning_rate=0.0, memory_rate=0.0, memory_formation_rate=0.0)
+    sla, t = {}, None
+    for leg, added in ((1, [0.005, 0.0]), (2, [0.0, 0.005])):
+        p = replace_params(base, **{"body.added_mass": added, "body.added_on": 30.0,
+                                    "body.added_off": 100.0})
+        res = lj.simulate(jax.random.key(make.SEED), p, tied, lj.Config(
+            n_strides=make.N_STRIDES, window=make.WINDOW, record=make.FIELDS))
+        sla[leg] = np.asarray(measures.step_length_asymmetry(res.records["theta_end"]))
+        t = np.concatenate([[0.0], np.asarray(res.records["t_end"])[:-1]])   # stride starts
+    before, on, after = t < 30.0, (t >= 30.0) & (t < 100.0), t >= 100.0
+    assert before.sum() > 5 and on.sum() > 15 and after.sum() > 8
+    # Foot 1 loaded: its (even) step is shorter at once, so (D_even - D_odd)/sum < 0.
+    assert abs(np.median(sla[1][before])) < 1e-3
+    assert sla[1][np.argmax(on)] < -0.05, sla[1][np.argmax(on)]
+    assert np.median(sla[1][on]) < -0.05
+    # Foot 2 loaded: the mirror image (belt-1 convention flips sign).
+    assert np.median(sla[2][on]) > 0.05
+    np.testing.assert_allclose(np.median(sla[2][on]), -np.median(sla[1][on]), rtol=0.05)
+    # Without learning nothing was stored: removal brings symmetry back.
+    assert abs(np.median(sla[1][after][3:])) < 2e-3
+
+
+# --- the claims (slow): both objectives, one population each ----------------------
+
+def _windows(df):
+    """Population-median step length asymmetry per stride, cut into windows of each phase."""
+    med = df.groupby("stride").step_length_asymmetry.median()
+    phase = df.groupby("stride").phase.first()
+    w = {}
+    for label in ("baseline", "adaptation", "post-adaptation"):
+        m = med[phase == label].to_numpy()
+        k = len(m)
+        w[label] = dict(first=np.median(m[:5]), early=np.median(m[5:50]),
+                        mid=np.median(m[k // 2 - 50:k // 2 + 50]), late=np.median(m[-100:]))
+    return w
+
+
+@pytest.fixture(scope="module")
+def claims():
+    out = {}
+    for name in ("foot-mass", "foot-mass-symmetry"):
+        exp = experiments.get(name)
+        out[name] = _windows(runner.run(exp, 16, 0).table(exp.protocol))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
+def test_added_mass_jumps_negative_then_adapts_toward_symmetry(claims, name):
+    w = claims[name]
+    assert abs(w["baseline"]["late"]) < 2e-3
+    a = w["adaptation"]
+    assert a["first"] < -0.05 and a["early"] < -0.05, a
+    # Gradually toward symmetry: |SLA| shrinks through the phase, same sign.
+    assert abs(a["early"]) > abs(a["mid"]) > abs(a["late"]) > 0, a
+    assert a["late"] < 0 and abs(a["late"]) < 0.8 * abs(a["early"]), a
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
+def test_removal_jumps_to_the_opposite_side_then_de_adapts(claims, name):
+    w = claims[name]["post-adaptation"]
+    assert w["first"] > 0.01 and w["early"] > 0.02, w
+    assert abs(w["late"]) < 0.25 * w["early"], w

@@ -7,6 +7,8 @@
     locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N]
     locad params
     locad report [--participants N] [--seed S] [--out DIR]
+    locad compare EXPERIMENT [--participants N] [--seed S] [--strides N]
+              [--theories A,B,...] [--out DIR]
 
 The command is thin: check the input and the output folder, build the
 experiment, call :mod:`runner`, write the table, run record and figure
@@ -239,6 +241,57 @@ def cmd_report(args):
     print(f"wrote {out}/report.md, table_s1.csv, comparisons.png")
 
 
+def parse_theories(text) -> list:
+    """``"a,b"`` to ``["a", "b"]`` (None: every registered theory); ValueError names
+    ``--theories`` and the known theories."""
+    from .theories import THEORIES
+
+    if text is None:
+        return list(THEORIES)
+    names = [t.strip() for t in text.split(",")]
+    known = ", ".join(THEORIES)
+    if not all(names):
+        raise ValueError(f"--theories {text!r}: an empty name; known: {known}")
+    for n in names:
+        if n not in THEORIES:
+            raise ValueError(f"--theories: unknown theory {n!r}; known: {known}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--theories {text!r}: a theory is named twice")
+    return names
+
+
+def cmd_compare(args):
+    _positive("--participants", args.participants)
+    _positive("--strides", args.strides)
+    from .experiments import find
+
+    names = parse_theories(args.theories)
+    exp = find(args.experiment)
+    participants = DEFAULT_PARTICIPANTS if args.participants is None else args.participants
+    seed = 0 if args.seed is None else args.seed
+    n_strides = exp.n_strides if args.strides is None else args.strides
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = args.out or os.path.join("runs", f"compare-{exp.name}-{stamp}")
+    check_out(out)
+    compile_cache(args)
+    from . import compare
+
+    try:
+        res = compare.run_compare(exp, names, participants, seed, n_strides,
+                                  progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the simulation; no files were written") from None
+    paths = compare.write(res, exp, out, {"command": ["locad", *args.argv], "seed": seed,
+                                          "participants": participants, "strides": n_strides,
+                                          "version": __version__})
+    cols = ["theory", "initial_transient", "final_asymmetry", "after_effect",
+            "energy_change_percent", "energy_monotonicity", "time_constant", "falls"]
+    print(f"compare {exp.name}: {len(names)} theories x {participants} participants x "
+          f"{n_strides} strides in {res.wall_s:.1f} s")
+    print(res.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
+
+
 def cmd_sweep(args):
     _positive("--chunk-rows", args.chunk_rows)
     from . import sweep, sweeps
@@ -340,6 +393,19 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--participants", type=int, default=16, help="participants per group")
     rp.add_argument("--seed", type=int, default=0, help="seed of the participants' noise")
     rp.add_argument("--out", help="output folder (default: runs/report-<timestamp>)")
+    cp = command("compare", cmd_compare, "run one protocol under each theory (energy, "
+                 "symmetry, ...): compare.csv and one figure", parents=[jax_opts])
+    cp.add_argument("experiment", help="a name or release alias (see `locad experiments`) or "
+                    "a .toml file")
+    cp.add_argument("--participants", type=int, help=f"population size per theory (default: "
+                                                     f"{DEFAULT_PARTICIPANTS})")
+    cp.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
+    cp.add_argument("--strides", type=int, help="strides to simulate (default: the "
+                                                "experiment's)")
+    cp.add_argument("--theories", metavar="A,B", help="comma-separated theory names (default: "
+                    "all registered; docs/COMPARE.md lists them)")
+    cp.add_argument("--out", help="output folder (default: runs/compare-<experiment>-"
+                                  "<timestamp>)")
     return ap
 
 

@@ -17,13 +17,13 @@ import jax
 import numpy as np
 
 from . import devices as dev
-from . import objective, schedule as sch, sensing
+from . import explicit, objective, schedule as sch, sensing
 
 RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
     "memory_M", "memory_e", "memory_cos", "v_belt", "theta_end", "push_off", "step_time",
     "first_half_time", "stance_time", "step_energy", "work_pushoff", "work_heelstrike",
-    "fallen",
+    "fallen", "explicit_correction", "explicit_on",
 )
 MEMORY_DERIVATIVES = ("forward", "exact")
 #: Longest half step the segment count allows for (non-dimensional; a normal one lasts ~0.85).
@@ -51,6 +51,10 @@ class Config:
       sensing: name in :data:`locad_jax.sensing.REGISTRY`.
       devices: names in :data:`locad_jax.devices.REGISTRY` that act, or
         None: the ones whose parameters are active (derived by :func:`resolve`).
+      explicit_feedback: whether the explicit-feedback module
+        (:mod:`locad_jax.explicit`) acts, or None: when ``Params.explicit.gain``
+        is non-zero (derived by :func:`resolve`). False leaves it out of the
+        computation (bitwise the release's).
       segments: time segments per half step (1 + events it can hold), or
         None: derived from the schedule and devices by :func:`resolve`.
       nodes: Gauss-Legendre nodes per sub-interval of a half step.
@@ -69,6 +73,7 @@ class Config:
     objective: str = "energy_symmetry"
     sensing: str = "velocity_noise"
     devices: tuple | None = None
+    explicit_feedback: bool | None = None
     segments: int | None = None
     nodes: int = 12
     newton_iters: int = 3
@@ -94,6 +99,8 @@ class Config:
             unknown = [d for d in self.devices if d not in dev.REGISTRY]
             if unknown:
                 bad("devices", f"unknown device {unknown[0]!r}; known: {tuple(dev.REGISTRY)}")
+        if self.explicit_feedback not in (None, True, False):
+            bad("explicit_feedback", "must be None (derived), True or False")
         if self.segments is not None and (not isinstance(self.segments, int) or self.segments < 1):
             bad("segments", "must be None (derived) or an integer >= 1")
         if not isinstance(self.nodes, int) or self.nodes < 2:
@@ -151,7 +158,8 @@ def segments_needed(schedule: sch.BeltSchedule, n_events: int) -> int:
 def resolve(config: Config, schedule: sch.BeltSchedule, params) -> Config:
     """``config`` with its devices and segments derived from concrete inputs.
 
-    Devices: with ``config.devices=None``, those whose parameter group is
+    Explicit feedback: with ``config.explicit_feedback=None``, on when
+    ``params.explicit.gain`` is non-zero (or traced). Devices: with ``config.devices=None``, those whose parameter group is
     active (traced groups count as active); an explicit list must include
     every active one. Segments: with ``config.segments=None``, what the
     schedule and devices need; an explicit value must be at least that.
@@ -174,4 +182,10 @@ def resolve(config: Config, schedule: sch.BeltSchedule, params) -> Config:
                          f"(smallest gap {sch.min_knot_gap(schedule):.4g} time units) and "
                          f"{len(devices)} device event(s) need {need} segments per half step; "
                          "leave segments=None to derive it")
-    return config.replace(devices=devices, segments=config.segments or need)
+    on = explicit.active(params.explicit)
+    if config.explicit_feedback is False and on:
+        raise ValueError("config explicit_feedback=False, but params explicit.gain is non-zero; "
+                         "set it to None or True, or the gain to 0")
+    feedback = on if config.explicit_feedback is None else config.explicit_feedback
+    return config.replace(devices=devices, explicit_feedback=feedback,
+                          segments=config.segments or need)

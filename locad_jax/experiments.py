@@ -59,10 +59,12 @@ class Experiment(NamedTuple):
     records: tuple = ()
 
     def params(self, **overrides) -> Params:
-        """Default parameters with this experiment's settings and ``overrides``."""
+        """Default parameters with the protocol's settings (:func:`protocol_settings`),
+        this experiment's settings and ``overrides``, in that order."""
         from .params import Params, replace_params
 
-        return replace_params(replace_params(Params(), **self.settings), **overrides)
+        settings = {**protocol_settings(self.protocol), **self.settings}
+        return replace_params(replace_params(Params(), **settings), **overrides)
 
     def population(self, keys, **overrides):
         """``(params, schedule)`` of a population with one key per participant.
@@ -124,6 +126,17 @@ class Experiment(NamedTuple):
         return bool((k[:, 1] == k[:, 2]).all())
 
 
+def protocol_settings(protocol: pr.Protocol) -> dict:
+    """Parameters a protocol sets by its phase labels: the explicit-feedback module's
+    window (``explicit.t_on``, ``explicit.t_off``) is the span of the phases labelled
+    ``explicit-feedback`` (:data:`locad_jax.explicit.LABEL`), so that the module acts
+    on exactly the strides the table labels so."""
+    from .explicit import LABEL
+
+    span = protocol.span(LABEL)
+    return {} if span is None else {"explicit.t_on": span[0], "explicit.t_off": span[1]}
+
+
 def _plain(v):
     """JSON-ready copy of a setting or config value (tuples and arrays as lists)."""
     import numpy as np
@@ -142,6 +155,9 @@ def _e(name, alias, figure, description, protocol, n, spread=0.0, **settings):
 _C = pr.CLASSIC_SPLIT_BELT
 _EXO = dict(zip(("exo.magnitude", "exo.half_width", "exo.start_angle"), (0.2, 0.1, 0.1)))
 _EXO_ON = 160.67292700913933   # 50 s after the start (non-dimensional)
+#: Explicit-feedback gain (Fig. 10; unstated in the paper, chosen: leg lengths of
+#: nominal step-length correction per unit of step length asymmetry).
+EXPLICIT_GAIN = 0.2
 
 _ALL = [
     _e("classic-split-belt", "figure2aRegularSplitBelt", "Fig. 2a",
@@ -221,6 +237,17 @@ _ALL = [
     _e("exo-positive", "suppfigure4ExoStateDependent_positive", "Supp. Fig. 4",
        "tied belts, assistive state-dependent exoskeleton from 50 s", pr.EXO_TIED, 150,
        **{**_EXO, "exo.start_time": _EXO_ON}),
+    _e("explicit-feedback-0", "", "Fig. 10 (protocol 0)",
+       "classic split belt without explicit feedback (the reference for protocols 1, 2)", _C,
+       3950),
+    Experiment("explicit-feedback-1", "", "Fig. 10c (protocol 1)",
+               f"explicit step-length-asymmetry feedback (gain {EXPLICIT_GAIN:g}, chosen) from "
+               "2 to 7 min of adaptation (chosen)", pr.EXPLICIT_FEEDBACK_ADAPTATION, 3950,
+               {"explicit.gain": EXPLICIT_GAIN}, records=("explicit_correction",)),
+    Experiment("explicit-feedback-2", "", "Fig. 10d (protocol 2)",
+               f"explicit step-length-asymmetry feedback (gain {EXPLICIT_GAIN:g}, chosen) from "
+               "0.5 to 2.5 min of de-adaptation (chosen)", pr.EXPLICIT_FEEDBACK_DEADAPTATION,
+               3950, {"explicit.gain": EXPLICIT_GAIN}, records=("explicit_correction",)),
     _e("roemmich-abrupt", "suppfigure5RoemmichAbrupt", "Supp. Fig. 5",
        "abrupt split, washout, re-adaptation (Roemmich 2015)", pr.ROEMMICH_ABRUPT, 1550),
     _e("roemmich-extended-gradual", "suppfigure5RoemmichExtendedGradual", "Supp. Fig. 5",
@@ -234,7 +261,7 @@ _ALL = [
 ]
 
 REGISTRY = {e.name: e for e in _ALL}
-ALIASES = {e.alias: e.name for e in _ALL}
+ALIASES = {e.alias: e.name for e in _ALL if e.alias}   # the release's run types
 
 
 def get(name: str) -> Experiment:

@@ -13,6 +13,7 @@ and experiments stays fast.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -132,6 +133,26 @@ class Protocol(NamedTuple):
             t += ph.seconds
         return out
 
+    def span(self, label: str):
+        """``(t_start, t_end)`` (non-dimensional) of the phases labelled ``label``, or None
+        if none is. They must be consecutive phases joined without a ramp (so the
+        table labels every stride between them ``label``); ValueError otherwise."""
+        idx = [j for j, ph in enumerate(self.phases) if ph.label == label]
+        if not idx:
+            return None
+        if idx != list(range(idx[0], idx[-1] + 1)):
+            raise ValueError(f"protocol: the phases labelled {label!r} (phases {idx}) must be "
+                             "consecutive")
+        for j in idx[1:]:
+            ramp = self.ramp_s if self.phases[j].ramp_s is None else self.phases[j].ramp_s
+            if ramp != 0 or self.phases[j].seconds == 0:
+                raise ValueError(f"protocol phase {j}: a {label!r} phase after another one "
+                                 "must have ramp_s=0 and seconds > 0")
+        bounds = self.phase_bounds()
+        # After the last phase the belts keep its speeds and its label (phase_labels).
+        end = math.inf if idx[-1] == len(self.phases) - 1 else bounds[idx[-1]][2]
+        return bounds[idx[0]][1], end
+
     def duration(self) -> float:
         """Total duration, non-dimensional."""
         return float(self.knots()[-1, 0])
@@ -216,6 +237,23 @@ def _P(seconds, v1, v2=None, label="", ramp_s=None):
 CLASSIC_SPLIT_BELT = Protocol([
     _P(540, TIED, label="baseline"), _P(50, TIED, label="baseline"),
     _P(1790, FAST, SLOW, "adaptation"), _P(1790, TIED, label="post-adaptation"),
+])
+
+#: Explicit feedback (paper Fig. 10a; the paper gives no timing, these are chosen): the
+#: classic protocol with visual feedback on step length asymmetry from 2 to 7 min of
+#: the adaptation (protocol 1) or from 0.5 to 2.5 min of the de-adaptation (protocol
+#: 2); the phase is split at unchanged speeds (ramp 0), so the belts are the classic's.
+EXPLICIT_FEEDBACK_ADAPTATION = Protocol([
+    _P(540, TIED, label="baseline"), _P(50, TIED, label="baseline"),
+    _P(120, FAST, SLOW, "adaptation"), _P(300, FAST, SLOW, "explicit-feedback", ramp_s=0.0),
+    _P(1370, FAST, SLOW, "adaptation after feedback", ramp_s=0.0),
+    _P(1790, TIED, label="post-adaptation"),
+])
+EXPLICIT_FEEDBACK_DEADAPTATION = Protocol([
+    _P(540, TIED, label="baseline"), _P(50, TIED, label="baseline"),
+    _P(1790, FAST, SLOW, "adaptation"), _P(30, TIED, label="post-adaptation"),
+    _P(120, TIED, label="explicit-feedback", ramp_s=0.0),
+    _P(1640, TIED, label="post-adaptation after feedback", ramp_s=0.0),
 ])
 
 _PAGLIARA_SPEEDS = [-0.35, -0.2625, -0.35, -0.4375, -0.35, -0.525, -0.35, -0.175, -0.35]

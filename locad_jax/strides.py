@@ -5,7 +5,9 @@ composes the components in the release's order of operations:
 
 1-2. learner proposes the gradient step (trust region)   :mod:`learner`
 3-4. memory recalls and steps toward its controller      :mod:`memory`
-5.   new controller ``p_good`` and the one tried ``p_try``
+5.   new controller ``p_good`` and the one tried ``p_try``; the
+     explicit-feedback module, when on, corrects the command walked
+     (never the learner's ``p_try``)                      :mod:`explicit`
 6.   two steps: sensing -> controller -> devices -> plant :mod:`sensing`,
      :mod:`controller`, :mod:`devices`, :mod:`walker`
 7.   cost of the stride, as sensed                        :mod:`objective`
@@ -22,7 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from . import constants as C
-from . import controller, learner, memory, objective, schedule as sch, sensing, walker
+from . import controller, explicit, learner, memory, objective, schedule as sch, sensing, walker
 from .config import Config
 from .learner import LearnerState
 from .memory import MemoryState
@@ -43,6 +45,7 @@ class Carry(NamedTuple):
       sensing: state of the sensing path (``()`` for the release's).
       objective: state of the objective (``()`` for the release's).
       devices: tuple of device states, in ``Config.devices`` order.
+      explicit: the explicit-feedback module's state (``()`` when it is off).
       last_J: () sensed cost of the last stride (inf before the first).
       prev_t2: () second-half time of the last step (NaN at the start).
       fallen: () bool; fall_stride: () int32, 0-based stride of the fall or -1.
@@ -57,6 +60,7 @@ class Carry(NamedTuple):
     sensing: tuple
     objective: tuple
     devices: tuple
+    explicit: tuple
     last_J: jnp.ndarray
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
@@ -79,6 +83,7 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, param
         sensing=sensing.REGISTRY[config.sensing].init(params),
         objective=objective.REGISTRY[config.objective].init(params),
         devices=tuple(d.init(getattr(params, d.field), p0) for d in config.device_list),
+        explicit=explicit.init(params.explicit) if config.explicit_feedback else (),
         last_J=jnp.asarray(jnp.inf, jnp.float64), prev_t2=jnp.asarray(jnp.nan, jnp.float64),
         fallen=jnp.asarray(False), fall_stride=jnp.asarray(-1, jnp.int32),
     )
@@ -137,9 +142,15 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     # 5. New controller and the one tried.
     p_good = carry.p_good + mu.dm + dg
     p_try = p_good + xi
+    # 5b. Explicit feedback (in parallel): corrects the command walked, not p_try.
+    if config.explicit_feedback:
+        p_cmd, ex_corr, ex_on = explicit.command(carry.explicit, params.explicit, p_try, carry.t)
+    else:
+        p_cmd, ex_corr, ex_on = p_try, jnp.zeros(2, p_try.dtype), jnp.asarray(False)
     # 6. Walk one stride.
     s_next, outs, sense_state, dev_states = walk_components(
-        carry.s, p_try, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices)
+        carry.s, p_cmd, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices)
+    ex_state = explicit.update(carry.explicit, outs.theta_end) if config.explicit_feedback else ()
     # 7. Cost, as sensed.
     obj_state, J_true = objective.REGISTRY[config.objective].cost(carry.objective, outs, params)
     J = objective.sensed(J_true, z.energy_mult, z.energy_add, params)
@@ -156,7 +167,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
 
     new = Carry(
         i=i + 1, t=t_end, s=s_next, p_good=p_good, learner=learn, memory=mem,
-        sensing=sense_state, objective=obj_state, devices=dev_states, last_J=J,
+        sensing=sense_state, objective=obj_state, devices=dev_states, explicit=ex_state, last_J=J,
         prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride,
     )
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
@@ -173,7 +184,8 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         v_belt=sch.speeds(schedule, carry.t), theta_end=outs.theta_end, push_off=outs.push_off,
         step_time=outs.step_time, first_half_time=outs.first_half_time, stance_time=stance,
         step_energy=outs.energy, work_pushoff=outs.work_pushoff,
-        work_heelstrike=outs.work_heelstrike,
+        work_heelstrike=outs.work_heelstrike, explicit_correction=ex_corr,
+        explicit_on=ex_on.astype(p_try.dtype),
     )
     rec = {k: jnp.where(stop, jnp.nan, v) for k, v in rec.items() if k in config.record}
     if "fallen" in config.record:

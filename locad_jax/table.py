@@ -63,13 +63,19 @@ COLUMNS = {
                        "column except participant and stride is NaN and phase is 'fallen'"),
     **{f"p_{j + 1}": ("non-dim", f"controller feedforward term {j + 1} after the stride's "
                                  f"update ({d})") for j, d in enumerate(_P)},
+    "explicit_correction": ("leg lengths", "explicit-feedback experiments only: the explicit "
+                            "module's change to the odd step's nominal step length (the even "
+                            "step's gets minus it), gain x the previous stride's "
+                            "step_length_asymmetry_belt1fast; 0 while it is off"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
 
 #: Columns of optional records (an experiment's ``records``): ``{record: fn}`` with
 #: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
-EXTRA_COLUMNS = {}
+EXTRA_COLUMNS = {
+    "explicit_correction": lambda a: {"explicit_correction": a[..., 0]},
+}
 
 #: Description of a sweep's grid-parameter columns.
 GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter at the point "

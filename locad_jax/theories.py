@@ -1,0 +1,53 @@
+"""Theories of locomotor adaptation, as changes applied on top of any experiment.
+
+A :class:`Theory` is what the learner minimises or how it senses, written as
+static :class:`~locad_jax.config.Config` changes (``config``: objective,
+sensing path, switches) and parameter changes by dotted name
+(``settings``), applied over an experiment's own (:func:`apply`). Adding a
+theory is one entry in :data:`THEORIES`; ``locad compare PROTOCOL``
+(:mod:`locad_jax.compare`) runs a protocol under each, as the paper's
+Figs. 8-9 do for the classic split belt.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class Theory(NamedTuple):
+    """A theory: a one-line description, Config changes and parameter changes."""
+
+    description: str
+    config: dict = {}
+    settings: dict = {}
+
+
+#: The registered theories by name (``locad compare --theories``).
+THEORIES = {
+    "energy": Theory(
+        "energy minimisation alone (the release's pure-energy run: lambda_energy=1, "
+        "nominal_energy=0.068)",
+        {"objective": "energy_symmetry"}, {"lambda_energy": 1.0, "nominal_energy": 0.068}),
+    "energy-plus-symmetry": Theory(
+        "energy plus a small step-length-asymmetry cost (the release's default: "
+        "lambda_energy=0.75, nominal_energy=0.051)",
+        {"objective": "energy_symmetry"}, {"lambda_energy": 0.75, "nominal_energy": 0.051}),
+    "symmetry": Theory(
+        "step-length symmetry alone (Fig. 8a: lambda_energy=0, nominal_energy=0)",
+        {"objective": "energy_symmetry"}, {"lambda_energy": 0.0, "nominal_energy": 0.0}),
+}
+
+
+def get(name: str) -> Theory:
+    """A theory by name (ValueError lists the known ones)."""
+    if name not in THEORIES:
+        raise ValueError(f"unknown theory {name!r}; known: {', '.join(THEORIES)}")
+    return THEORIES[name]
+
+
+def apply(exp, name: str):
+    """The experiment ``exp`` under theory ``name``: its config and settings updated by
+    the theory's (the theory's win where both set a field), named ``EXP@THEORY``."""
+    th = get(name)
+    return exp._replace(name=f"{exp.name}@{name}", config={**exp.config, **th.config},
+                        settings={**exp.settings, **th.settings})

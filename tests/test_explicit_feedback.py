@@ -1,0 +1,159 @@
+"""Explicit feedback on step length asymmetry (paper Fig. 10): the module, its phase
+labels, and the paper's claims on small populations (slow)."""
+
+import jax
+import numpy as np
+import pytest
+
+import locad_jax as lj
+from locad_jax import constants as C
+from locad_jax import experiments as ex
+from locad_jax import explicit, protocols as pr, runner
+from locad_jax.analysis import explicit_feedback as ef
+
+KEY = jax.random.key(3)
+TIED, FAST, SLOW = pr.TIED, pr.FAST, pr.SLOW
+#: Tied belts for 10 s, a 10 s ramp to the classic split, feedback on for 10 s, then off.
+PROTO = pr.Protocol([pr.Phase(10, TIED, TIED, "baseline"),
+                     pr.Phase(10, FAST, SLOW, explicit.LABEL),
+                     pr.Phase(20, FAST, SLOW, "after", ramp_s=0.0)])
+SCHEDULE = PROTO.schedule()
+N = 46
+EXP = ex.Experiment("t", "", "test", "", PROTO, N, {"explicit.gain": 0.3})
+
+
+def _sim(params, config=lj.Config(n_strides=N)):
+    return lj.simulate(KEY, params, SCHEDULE, config)
+
+
+@pytest.fixture(scope="module")
+def plain():
+    return _sim(lj.Params())
+
+
+@pytest.fixture(scope="module")
+def with_feedback():
+    return _sim(EXP.params())
+
+
+def _gain(g):
+    return lj.Params(explicit=explicit.ExplicitFeedback(gain=g))
+
+
+def test_absent_module_is_bitwise_the_release(plain):
+    cfg = lj.resolve(lj.Config(n_strides=N), SCHEDULE, lj.Params())
+    assert cfg.explicit_feedback is False
+    # Forced into the computation with gain 0, the module changes no bit either.
+    forced = _sim(lj.Params(), lj.Config(n_strides=N, explicit_feedback=True))
+    for k, v in plain.records.items():
+        if k not in ("explicit_on", "explicit_correction"):
+            np.testing.assert_array_equal(np.asarray(forced.records[k]), np.asarray(v), err_msg=k)
+    assert np.all(np.asarray(forced.records["explicit_correction"]) == 0.0)
+
+
+def test_phase_labels_are_the_strides_the_module_acts_on(with_feedback):
+    on = np.asarray(with_feedback.records["explicit_on"]) == 1.0
+    labels = pr.phase_labels(PROTO, np.asarray(with_feedback.records["t_start"]))
+    np.testing.assert_array_equal(on, labels == explicit.LABEL)
+    assert 5 <= on.sum() <= 15 and not on[-10:].any()
+
+
+def test_learner_records_its_own_command_not_the_correction(plain, with_feedback):
+    res = with_feedback
+    on = np.asarray(res.records["explicit_on"]) == 1.0
+    first = int(np.argmax(on))
+    corr = np.asarray(res.records["explicit_correction"])
+    assert np.all(corr[~on] == 0.0) and np.all(np.abs(corr[on][:, 0]) > 0)
+    np.testing.assert_array_equal(corr[:, 0], -corr[:, 1])
+    # Up to the switch-on the runs are the same; from then on the walked angles differ
+    # while the learner's record p_try is p_good plus exploration (its own output).
+    np.testing.assert_array_equal(np.asarray(res.records["theta_end"])[:first],
+                                  np.asarray(plain.records["theta_end"])[:first])
+    xi = np.asarray(res.records["p_try"]) - np.asarray(res.records["p_good"])
+    xi0 = np.asarray(plain.records["p_try"]) - np.asarray(plain.records["p_good"])
+    np.testing.assert_allclose(xi, xi0, rtol=0, atol=1e-15)   # exploration only, no correction
+    assert np.abs(corr[on]).max() > 10 * np.abs(xi[on]).max()  # the correction is not in it
+    th = np.asarray(res.records["theta_end"])
+    assert np.abs(th[first:] - np.asarray(plain.records["theta_end"])[first:]).max() > 1e-3
+
+
+def test_correction_reduces_the_walked_asymmetry():
+    """The command's corrected step lengths: odd step longer, even shorter, by gain * a."""
+    th = np.array([0.30, 0.34])
+    state = explicit.ExplicitState(explicit.asymmetry(th))
+    group = explicit.ExplicitFeedback(gain=0.2)
+    p = np.array(C.DEFAULT_P)
+    p[0], p[3] = th
+    p_cmd, corr, on = explicit.command(state, group, p, 1.0)
+    a = float(state.sla_prev)
+    assert a > 0 and bool(on)
+    D0, D1 = 2 * np.sin(np.asarray(p_cmd)[[0, 3]])
+    np.testing.assert_allclose([D0, D1], 2 * np.sin(th) + [0.2 * a, -0.2 * a], rtol=1e-12)
+    np.testing.assert_array_equal(np.asarray(p_cmd)[[1, 2, 4, 5, 6, 7]], p[[1, 2, 4, 5, 6, 7]])
+
+
+def test_bad_gain_and_config_are_rejected():
+    with pytest.raises(ValueError, match=r"'explicit.gain'=-0.1 is out of .* \[0.0, 1.0\]"):
+        lj.params.validate_params(_gain(-0.1))
+    with pytest.raises(ValueError, match="explicit_feedback=False.*explicit.gain"):
+        lj.resolve(lj.Config(explicit_feedback=False), SCHEDULE, _gain(0.2))
+    with pytest.raises(ValueError, match="explicit_feedback"):
+        lj.Config(explicit_feedback="yes")
+
+
+def test_window_derives_from_the_protocol_phases():
+    for name in ("explicit-feedback-1", "explicit-feedback-2"):
+        e = ex.get(name)
+        p = e.params()
+        a, b = e.protocol.span(explicit.LABEL)
+        assert (p.explicit.t_on, p.explicit.t_off) == (a, b) and p.explicit.gain > 0
+    assert ex.get("explicit-feedback-0").params().explicit == explicit.ExplicitFeedback()
+    bad = pr.Protocol([pr.Phase(10, -0.35, -0.35, explicit.LABEL),
+                       pr.Phase(10, -0.35, -0.35, "x"), pr.Phase(10, -0.35, -0.35, explicit.LABEL)])
+    with pytest.raises(ValueError, match="consecutive"):
+        bad.span(explicit.LABEL)
+    ramped = pr.Protocol([pr.Phase(10, -0.35, -0.35, explicit.LABEL),
+                          pr.Phase(10, -0.5, -0.25, explicit.LABEL)])
+    with pytest.raises(ValueError, match="ramp_s=0"):
+        ramped.span(explicit.LABEL)
+
+
+# --- the paper's claims (Fig. 10c-d), 16 participants per protocol ----------------
+
+P = 16
+
+
+@pytest.fixture(scope="module")
+def populations():
+    out = {}
+    for name in ("explicit-feedback-0", "explicit-feedback-1", "explicit-feedback-2"):
+        e = ex.get(name)
+        # Each run only as long as its comparisons need (protocol 2: 5 min after feedback).
+        n = 1400 if name.endswith("1") else 2700
+        out[name] = runner.run(e, P, 0, n).table(e.protocol)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
+def test_faster_progress_toward_symmetry_while_on(populations, name):
+    s = ef.summary(populations[name], populations["explicit-feedback-0"],
+                   ex.get(name).protocol).set_index("stretch")
+    assert abs(s.loc["before (last 30 s)", "closer"]) < 1e-3   # the same up to the switch-on
+    assert s.loc["on: first 60 s", "closer"] > 0.01
+    assert s.loc["on: whole window", "closer"] > 0.003
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
+def test_gain_is_lost_when_feedback_is_removed(populations, name):
+    """The paper: back approximately to where protocol 0 is. The model keeps none of
+    the gain; it returns *farther* from symmetry than protocol 0 (the implicit learner
+    learned less while the module reduced its cost; docs/beyond/explicit-feedback.md)
+    and converges toward protocol 0 afterwards."""
+    s = ef.summary(populations[name], populations["explicit-feedback-0"],
+                   ex.get(name).protocol).set_index("stretch")
+    assert s.loc["off: 30-120 s", "closer"] < 0   # none of the gain retained
+    assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
+    # all participants walk
+    assert not populations[name].fallen.any()

@@ -22,7 +22,9 @@ stride's start time). An experiment's protocol sets ``t_on`` and
 ``t_off`` from its phases labelled :data:`LABEL`
 (:meth:`locad_jax.experiments.Experiment.params`), so the table's
 ``phase == "explicit-feedback"`` strides are exactly those the module acts
-on. ``gain = 0`` (the default): the module is absent from the computation
+on. Without such phases the defaults (``t_on = 0``, ``t_off = inf``) keep it on
+throughout (``--set explicit.gain=0.2`` on any experiment; no phase label then shows
+it). ``gain = 0`` (the default): the module is absent from the computation
 (:func:`active`, ``Config.explicit_feedback``), so runs are bitwise the
 release's.
 

@@ -123,15 +123,37 @@ def test_window_derives_from_the_protocol_phases():
 P = 16
 
 
+#: Strides: through 5 min after protocol 2's feedback (about stride 2700).
+N_CLAIMS = 2800
+
+
 @pytest.fixture(scope="module")
-def populations():
+def populations(tmp_path_factory):
+    """Protocols 0 and 2 from Python, protocol 1 from the command line (its table)."""
+    import pandas as pd
+
+    from locad_jax import cli
+
     out = {}
-    for name in ("explicit-feedback-0", "explicit-feedback-1", "explicit-feedback-2"):
+    for name in ("explicit-feedback-0", "explicit-feedback-2"):
         e = ex.get(name)
-        # Each run only as long as its comparisons need (protocol 2: 5 min after feedback).
-        n = 1400 if name.endswith("1") else 2700
-        out[name] = runner.run(e, P, 0, n).table(e.protocol)
+        out[name] = runner.run(e, P, 0, N_CLAIMS).table(e.protocol)
+    d = tmp_path_factory.mktemp("ef1")
+    assert cli.main(["run", "explicit-feedback-1", "--participants", str(P), "--strides",
+                     str(N_CLAIMS), "--quiet", "--out", str(d)]) == 0
+    out["explicit-feedback-1"] = pd.read_parquet(d / "strides.parquet")
     return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
+def test_table_labels_the_feedback_strides(populations, name):
+    df = populations[name]
+    on = df.explicit_correction != 0
+    np.testing.assert_array_equal(on.to_numpy(), (df.phase == explicit.LABEL).to_numpy())
+    a, b = ef.window_s(ex.get(name).protocol)
+    t = df[df.phase == explicit.LABEL].time_s
+    assert t.min() >= a and t.max() < b and on.groupby(df.participant).sum().min() > 100
 
 
 @pytest.mark.slow
@@ -157,3 +179,22 @@ def test_gain_is_lost_when_feedback_is_removed(populations, name):
     assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
     # all participants walk
     assert not populations[name].fallen.any()
+
+
+def test_module_is_in_the_model_layer():
+    """explicit.py imports no workflow module (test_components' rule, for this module)."""
+    import ast
+    import os
+
+    workflow = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis",
+                "experiments", "protocols", "reference", "bench", "measures", "compare",
+                "theories", "pandas", "matplotlib", "tqdm"}
+    path = os.path.join(os.path.dirname(lj.__file__), "explicit.py")
+    for node in ast.walk(ast.parse(open(path).read())):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            names = [node.module or ""] + [a.name for a in node.names]
+        for n in names:
+            assert not set(n.replace("locad_jax.", "").split(".")) & workflow, n

@@ -140,3 +140,9 @@ def test_compare_classic_split_belt_end_to_end(tmp_path):
         assert df.loc[t, "energy_change"] < 0
     assert abs(df.loc["symmetry", "final_asymmetry"]) < df.loc["energy", "final_asymmetry"]
     assert (df.after_effect > 0).all()
+
+
+def test_columns_page_is_current():
+    here = os.path.dirname(__file__)
+    with open(os.path.join(here, "..", "docs", "COMPARE.md")) as f:
+        assert f.read() == compare.columns_markdown()

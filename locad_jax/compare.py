@@ -279,7 +279,8 @@ def write(comparison: Comparison, exp, out: str, meta: dict | None = None) -> li
     js = os.path.join(out, "compare.json")
     writing.write_json({**(meta or {}), "experiment": exp.name,
                         "experiment_spec": exp.to_dict(),
-                        "columns": {c: {"unit": u, "description": d} for c, (u, d) in COLUMNS.items()},
+                        "columns": {c: {"unit": u, "description": d}
+                                    for c, (u, d) in COLUMNS.items()},
                         "theories": {n: th.THEORIES[n]._asdict() for n in comparison.tables},
                         "wall_s": comparison.wall_s}, js)
     png = figure(comparison, exp, os.path.join(out, f"compare-{exp.name}.png"))

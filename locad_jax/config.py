@@ -158,10 +158,11 @@ def segments_needed(schedule: sch.BeltSchedule, n_events: int) -> int:
 def resolve(config: Config, schedule: sch.BeltSchedule, params) -> Config:
     """``config`` with its devices and segments derived from concrete inputs.
 
-    Explicit feedback: with ``config.explicit_feedback=None``, on when
-    ``params.explicit.gain`` is non-zero (or traced). Devices: with ``config.devices=None``, those whose parameter group is
+    Devices: with ``config.devices=None``, those whose parameter group is
     active (traced groups count as active); an explicit list must include
-    every active one. Segments: with ``config.segments=None``, what the
+    every active one. Explicit feedback: with ``config.explicit_feedback=None``,
+    on when ``params.explicit.gain`` is non-zero (or traced); False with a
+    non-zero gain is rejected. Segments: with ``config.segments=None``, what the
     schedule and devices need; an explicit value must be at least that.
 
     Raises:

@@ -20,8 +20,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def markdown(df):
     cols = list(df.columns)
     fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
-    return "\n".join(["| " + " | ".join(cols) + " |", "|---" * len(cols) + "|"]
-                     + ["| " + " | ".join(fmt(v) for v in r) + " |" for r in df.itertuples(index=False)])
+    body = ["| " + " | ".join(fmt(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join(["| " + " | ".join(cols) + " |", "|---" * len(cols) + "|"] + body)
 
 
 def table(name, gain, participants):

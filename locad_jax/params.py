@@ -17,6 +17,7 @@ import numpy as np
 from . import constants as C
 from . import spec as sp
 from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO
+from .explicit import ExplicitFeedback
 from .spec import Spec
 from .swing import Body
 
@@ -43,6 +44,7 @@ class Params(NamedTuple):
     exo: Exoskeleton = NO_EXO
     exo_delayed: DelayedExoskeleton = DelayedExoskeleton()
     body: Body = Body()
+    explicit: ExplicitFeedback = ExplicitFeedback()
 
 
 def specs(params: Params | None = None) -> dict:

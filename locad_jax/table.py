@@ -69,6 +69,10 @@ COLUMNS = {
                                    "step_length_asymmetry and step_time_asymmetry are relative to "
                                    "the loaded leg, (loaded - unloaded)/(loaded + unloaded)"),
     "foot_mass_2": ("body masses", "foot-mass experiments: mass of foot 2 (swings in odd steps)"),
+    "explicit_correction": ("leg lengths", "explicit-feedback experiments only: the explicit "
+                            "module's change to the odd step's nominal step length (the even "
+                            "step's gets minus it), gain x the previous stride's "
+                            "step_length_asymmetry_belt1fast; 0 while it is off"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
@@ -77,6 +81,7 @@ COLUMNS = {
 #: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
 EXTRA_COLUMNS = {
     "foot_mass": lambda m: {"foot_mass_1": m[..., 0], "foot_mass_2": m[..., 1]},
+    "explicit_correction": lambda a: {"explicit_correction": a[..., 0]},
 }
 
 #: Description of a sweep's grid-parameter columns.

@@ -23,7 +23,7 @@ RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
     "memory_M", "memory_e", "memory_cos", "v_belt", "theta_end", "push_off", "step_time",
     "first_half_time", "stance_time", "step_energy", "work_pushoff", "work_heelstrike",
-    "fallen",
+    "fallen", "impulse_phase",
 )
 MEMORY_DERIVATIVES = ("forward", "exact")
 #: Longest half step the segment count allows for (non-dimensional; a normal one lasts ~0.85).
@@ -167,11 +167,13 @@ def resolve(config: Config, schedule: sch.BeltSchedule, params) -> Config:
         raise ValueError(f"config devices={devices!r} leaves out {d.name!r}, but params "
                          f"{d.field} is active (non-zero magnitude); add it or set its "
                          "magnitude to 0")
-    # Every device force has one switch-on event.
-    need = segments_needed(schedule, len(devices))
+    # Every device force has one switch-on event, unless it says otherwise (impulses).
+    n_events = sum(1 if d.events is None else d.events(getattr(params, d.field))
+                   for d in (dev.REGISTRY[name] for name in devices))
+    need = segments_needed(schedule, n_events)
     if config.segments is not None and config.segments < need:
         raise ValueError(f"config segments={config.segments}: the schedule's knots "
                          f"(smallest gap {sch.min_knot_gap(schedule):.4g} time units) and "
-                         f"{len(devices)} device event(s) need {need} segments per half step; "
+                         f"{n_events} device event(s) need {need} segments per half step; "
                          "leave segments=None to derive it")
     return config.replace(devices=devices, segments=config.segments or need)

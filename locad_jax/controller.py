@@ -37,8 +37,16 @@ def errors(obs: Observation, nominals):
     return jnp.stack([d_omega, d_y, d_S, d_lab - d_omega])
 
 
-def controls(obs: Observation, nominals, gains) -> Controls:
-    """Feedback law with (2, 4) ``gains`` (rows theta_end, P)."""
+def controls(obs: Observation, nominals, gains, extra=None) -> Controls:
+    """Feedback law with (2, 4) ``gains`` (rows theta_end, P).
+
+    ``extra``: optional (2,) feedback on further input states (a device's,
+    e.g. the periodic exoskeleton's impulse phase), added to (theta_end, P)
+    before the cap; None (the release) adds nothing.
+    """
     d = errors(obs, nominals)
-    theta_e = jnp.minimum(nominals[0] + jnp.dot(gains[0], d), C.THETA_END_CAP)
-    return Controls(theta_e, nominals[2] + jnp.dot(gains[1], d))
+    theta_e = nominals[0] + jnp.dot(gains[0], d)
+    P = nominals[2] + jnp.dot(gains[1], d)
+    if extra is not None:
+        theta_e, P = theta_e + extra[0], P + extra[1]
+    return Controls(jnp.minimum(theta_e, C.THETA_END_CAP), P)

@@ -8,9 +8,11 @@ switches ``s_d``, so the speed is known in closed form (energy integral)::
                      - 2 a (sin theta - sin theta_c) + 2 sum_d s_d (U_d(theta) - U_d(theta_c))
 
 and only the duration ``integral dtheta / omega`` needs quadrature. Events
-are belt-schedule knots (``a`` changes) and the devices' switch-on times;
+are belt-schedule knots (``a`` changes), the devices' switch-on times and
+their instantaneous impulses (at an impulse of size ``m`` the speed jumps,
+``omega_c -> omega_c + m``, and the energy integral restarts from there);
 the device forces follow :mod:`locad_jax.devices.base` (torque, potential,
-kinks, switch-on), whatever the device. A half step is split into a fixed,
+kinks, switch-on, optional impulses), whatever the device. A half step is split into a fixed,
 static number of such segments (``Config.segments``), each integrated with
 Gauss-Legendre quadrature (split at the forces' kinks), and
 an event inside a segment is located by Newton's method in theta on the
@@ -165,6 +167,7 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
       A :class:`HalfStep`.
     """
     n_seg = config.half_step_segments
+    impulsive = [f for f in forces if hasattr(f, "next_impulse")]
     theta_c, w2_c, t_c, t_phase = theta0, omega0 * omega0, t0, t0
     dy = jnp.zeros_like(t0)
     fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
@@ -185,6 +188,9 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
             t_ev = sch.next_knot(schedule, t_phase)
             for f in forces:
                 t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
+            kicks = [f.next_impulse(t_phase) for f in impulsive]
+            for t_k, _ in kicks:
+                t_ev = jnp.minimum(t_ev, t_k)
             gap = t_ev - t_c
             event = fell_full | (t_full > gap)
             theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q,
@@ -197,6 +203,11 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
             t_s = jnp.where(event, t_part, t_full)
             fell = jnp.where(event, fell_part, fell_full)
             finish = ~done & ~event
+            # An impulse at the event: the speed jumps (theta is continuous).
+            hit = event & ~fell
+            for t_k, size in kicks:
+                om = jnp.sqrt(jnp.maximum(w2_s, 0.0)) + size
+                w2_s = jnp.where(hit & (t_k == t_ev), om * om, w2_s)
         active = ~done
         v0 = sch.speed(schedule, t_c, belt)
         dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)

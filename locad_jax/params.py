@@ -16,7 +16,7 @@ import numpy as np
 
 from . import constants as C
 from . import spec as sp
-from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO
+from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO, PeriodicExoskeleton
 from .spec import Spec
 
 _RATE = "per stride"
@@ -41,6 +41,7 @@ class Params(NamedTuple):
     prediction_error_threshold: Annotated[float, Spec("|residual| of the cost model above which the gradient is zeroed (Config.prediction_error_gate)", "cost units", lo=0.0, finite=False)] = math.inf
     exo: Exoskeleton = NO_EXO
     exo_delayed: DelayedExoskeleton = DelayedExoskeleton()
+    exo_periodic: PeriodicExoskeleton = PeriodicExoskeleton()
 
 
 def specs(params: Params | None = None) -> dict:
@@ -59,6 +60,8 @@ def replace_params(params: Params, **changes) -> Params:
     for name, value in changes.items():
         if name not in known:
             raise ValueError(f"unknown parameter {name!r}; known: {', '.join(known)}")
+        if isinstance(value, (list, tuple)):   # a shape-(k,) value given as a list: one leaf
+            value = np.asarray(value, dtype=np.float64)
         params = sp.replace(params, name, value)
     return params
 

@@ -5,6 +5,8 @@ stride, over the participants still walking; phases are shaded and labelled;
 a survivors panel (with a tick per fall) is added when anyone fell.
 """
 
+from typing import Callable, NamedTuple
+
 import numpy as np
 
 from . import constants as C
@@ -44,6 +46,47 @@ def _phases(ax_top, axes, df):
             right = mid + width / 2
 
 
+class LinePanel(NamedTuple):
+    """An extra panel of one line per participant, drawn when ``when(df, exp)``.
+
+    Attributes:
+      column: the table column plotted against stride.
+      ylabel: the panel's y label (with the unit).
+      when: ``(df, exp) -> bool``: whether the run shows this panel.
+      ref: ``exp -> (y, label)`` of a dashed reference line, or None.
+    """
+
+    column: str
+    ylabel: str
+    when: Callable
+    ref: Callable | None = None
+
+
+def _periodic_exo(exp) -> bool:
+    return float(np.max(exp.settings.get("exo_periodic.magnitude", 0.0))) != 0.0
+
+
+#: Extra per-participant panels (experiment-specific columns), in order.
+LINE_PANELS = [
+    LinePanel("stride_period", "stride period (s)", lambda df, exp: _periodic_exo(exp),
+              lambda exp: (exp.settings["exo_periodic.period"] * C.time_unit(exp.protocol.leg_length),
+                           "impulse period")),
+    LinePanel("impulse_phase", "impulse phase\n(fraction of stride,\n0: heel strike)",
+              lambda df, exp: "impulse_phase" in df and bool(np.isfinite(df.impulse_phase).any()),
+              lambda exp: (0.0, "heel strike")),
+]
+
+
+def _lines(ax, df, panel: LinePanel, exp):
+    for _, part in df.groupby("participant"):
+        ax.plot(part.stride, part[panel.column], lw=0.7, alpha=0.8)
+    if panel.ref is not None:
+        y, label = panel.ref(exp)
+        ax.axhline(y, color="k", ls="--", lw=1, label=label)
+        ax.legend(loc="best", fontsize=7)
+    ax.set_ylabel(panel.ylabel, fontsize=8)
+
+
 def save_panels(df, exp, path, overrides=None):
     """Write the run's figure (PNG at ``path``); returns ``path``.
 
@@ -61,8 +104,9 @@ def save_panels(df, exp, path, overrides=None):
     walking = df[~df.fallen]
     n_part = df.participant.nunique()
     fall_at = df[df.fallen].groupby("participant")["stride"].min()
-    fig, axes = plt.subplots(3 + bool(len(fall_at)), 1, figsize=(8, 2.2 * (3 + bool(len(fall_at)))
-                                                                 + 1.2), sharex=True)
+    extra = [p for p in LINE_PANELS if p.when(df, exp)]
+    n_ax = 3 + bool(len(fall_at)) + len(extra)
+    fig, axes = plt.subplots(n_ax, 1, figsize=(8, 2.2 * n_ax + 1.2), sharex=True)
     su = C.speed_unit(exp.protocol.leg_length)
     speeds = walking.assign(belt1=-walking.v_belt1 * su, belt2=-walking.v_belt2 * su)
     _band(axes[0], speeds, "belt1", "C0", label="belt 1")
@@ -89,6 +133,8 @@ def save_panels(df, exp, path, overrides=None):
         axes[3].set_ylim(-0.2 * n_part, 1.1 * n_part)
         axes[3].set_ylabel("participants\nwalking")
         axes[3].legend(loc="lower left", fontsize=7)
+    for ax, panel in zip(axes[3 + bool(len(fall_at)):], extra):
+        _lines(ax, walking, panel, exp)
     axes[-1].set_xlabel("stride")
     _phases(axes[0], axes, df)
     sets = ", ".join(f"{k}={v:g}" for k, v in (overrides or {}).items())

@@ -105,7 +105,9 @@ def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: C
     for k, odd in enumerate((True, False)):
         v_stance = sch.speed(schedule, t, 0 if odd else 1)
         sense_state, obs = path.observe(sense_state, s, v_stance, z_velocity[k], params)
-        u = controller.controls(obs, noms[k], gains)
+        extra = [d.feedback(g, st, t, odd) for d, g, st in zip(devs, groups, device_states)
+                 if d.feedback is not None]
+        u = controller.controls(obs, noms[k], gains, sum(extra[1:], extra[0]) if extra else None)
         forces = tuple(d.stance(g, st, u.theta_end) for d, g, st in zip(devs, groups, device_states))
         s, o = walker.step(s, u, t, odd, walker.Environment(schedule, forces), noms[k][3], config)
         device_states = tuple(d.update(g, st, u.theta_end)
@@ -175,6 +177,12 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         step_energy=outs.energy, work_pushoff=outs.work_pushoff,
         work_heelstrike=outs.work_heelstrike,
     )
+    for d in config.device_list:
+        if d.records is not None:
+            rec.update(d.records(getattr(params, d.field), carry.devices[config.devices.index(d.name)],
+                                 outs, carry.t, t_end))
+    if "impulse_phase" in config.record:
+        rec.setdefault("impulse_phase", jnp.full((), jnp.nan))
     rec = {k: jnp.where(stop, jnp.nan, v) for k, v in rec.items() if k in config.record}
     if "fallen" in config.record:
         rec["fallen"] = stop

@@ -63,13 +63,18 @@ COLUMNS = {
                        "column except participant and stride is NaN and phase is 'fallen'"),
     **{f"p_{j + 1}": ("non-dim", f"controller feedforward term {j + 1} after the stride's "
                                  f"update ({d})") for j, d in enumerate(_P)},
+    "impulse_phase": ("fraction of the stride", "periodic exoskeleton: the impulse's time after "
+                      "the stride's first heel strike (end of the odd step's stance, the foot "
+                      "landing on belt 2) as a fraction of the stride period, for the impulse "
+                      "within half a stride of it, in [-0.5, 0.5); NaN where there is no "
+                      "impulse"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
 
 #: Columns of optional records (an experiment's ``records``): ``{record: fn}`` with
 #: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
-EXTRA_COLUMNS = {}
+EXTRA_COLUMNS = {"impulse_phase": lambda a: {"impulse_phase": a}}
 
 #: Description of a sweep's grid-parameter columns.
 GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter at the point "

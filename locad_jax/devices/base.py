@@ -12,7 +12,11 @@ step it returns a *stance force*, a NamedTuple with
 * ``kinks()``: (k,) angles where the torque is not smooth (the quadrature
   splits there); k is static;
 * ``switch_on``: () time from which the force acts (an event of the half
-  step, like a belt-schedule knot).
+  step, like a belt-schedule knot);
+* optionally ``next_impulse(t) -> (time, size)``: the first instantaneous
+  impulse strictly after time ``t`` (time ``inf``: none) and the jump it
+  adds to the stance angular speed, ``omega -> omega + size`` (another
+  event of the half step; :mod:`locad_jax.devices.periodic`).
 
 The half step handles any number of such forces with no special cases.
 """
@@ -32,6 +36,13 @@ class Device(NamedTuple):
       stance: ``(group, state, theta_end) -> force`` for one step, given
         the step's end-of-stance angle chosen by the controller.
       update: ``(group, state, theta_end) -> state`` after the step.
+      events: optional ``group -> int`` on concrete values: events the
+        device adds to a half step (None: 1, its switch-on).
+      feedback: optional ``(group, state, t, step_odd) -> (2,)``: the
+        device's extra input to the controller, added to the step's
+        (theta_end, P) before the cap (None: none).
+      records: optional ``(group, state, outs, t_start, t_end) -> dict``:
+        per-stride records of the device (names in ``config.RECORD_FIELDS``).
     """
 
     name: str
@@ -40,3 +51,6 @@ class Device(NamedTuple):
     init: Callable
     stance: Callable
     update: Callable
+    events: Callable | None = None
+    feedback: Callable | None = None
+    records: Callable | None = None

@@ -1,0 +1,251 @@
+"""The periodic exoskeleton (Fig. 2d): impulses in the half step, the phase input, the claims.
+
+Non-slow: the device is absent by default (walker bitwise unchanged), an
+impulse adds its speed jump at its time (against an independent ODE
+solution), validation, event counting, the phase measure. Slow: the claims
+of Fig. 2d on 16 participants per experiment (one shared run each).
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from locad_jax import config as cfg
+from locad_jax import constants as C
+from locad_jax import experiments, halfstep, runner, walker
+from locad_jax import schedule as sch
+from locad_jax.config import Config
+from locad_jax.controller import Controls
+from locad_jax.devices import REGISTRY, periodic
+from locad_jax.devices.periodic import ImpulseTrain, PeriodicExoskeleton
+from locad_jax.params import Params, replace_params, validate_params
+
+TIED = sch.make_schedule([[0.0, -0.35, -0.35]])
+CONFIG = cfg.resolve(Config(), TIED, Params())
+
+
+def _train(size, t_first, period=100.0):
+    f = jnp.asarray
+    return ImpulseTrain(f(size), f(period), f(t_first), f(-math.inf))
+
+
+def _state():
+    return jnp.asarray(C.INITIAL_STATE, dtype=jnp.float64)
+
+
+def _controls():
+    return Controls(jnp.asarray(C.DEFAULT_P[0]), jnp.asarray(C.DEFAULT_P[2]))
+
+
+def test_default_params_have_no_periodic_exoskeleton():
+    """Magnitude 0 (the default, whatever the other fields): the device is not used at all."""
+    p = replace_params(Params(), **{"exo_periodic.period": 3.5, "exo_periodic.phase": 0.3,
+                                    "exo_periodic.phase_gain": [0.5, 0.1]})
+    assert cfg.resolve(Config(), TIED, p) == CONFIG
+    assert "exo_periodic" not in CONFIG.devices
+
+
+def test_zero_magnitude_impulse_train_leaves_the_step_bitwise_unchanged():
+    """Even when forced into the step, a magnitude-0 train changes no bit of the walker."""
+    conf = CONFIG.replace(segments=CONFIG.segments + 2)
+    base = walker.step(_state(), _controls(), jnp.asarray(0.0), True,
+                       walker.Environment(TIED), 0.0, conf)
+    with_dev = walker.step(_state(), _controls(), jnp.asarray(0.0), True,
+                           walker.Environment(TIED, (_train(0.0, 0.3, 1.0),)), 0.0, conf)
+    for a, b in zip(base[0], with_dev[0]):
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+    for a, b in zip(base[1], with_dev[1]):
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+
+
+def _reference_half_step(theta0, omega0, t0, theta1, t_kick, m):
+    """Independent solution: theta'' = sin(theta) (tied belts), omega += m at t_kick."""
+    rhs = lambda t, x: [x[1], math.sin(x[0])]          # noqa: E731
+    reach = lambda t, x: x[0] - theta1                  # noqa: E731
+    reach.terminal, reach.direction = True, 1
+    a = solve_ivp(rhs, (t0, t_kick), [theta0, omega0], rtol=1e-12, atol=1e-13, events=reach)
+    assert a.status == 0, "the test's impulse must come before the target angle"
+    th, om = a.y[:, -1]
+    b = solve_ivp(rhs, (t_kick, t_kick + 10.0), [th, om + m], rtol=1e-12, atol=1e-13,
+                  events=reach)
+    return b.t_events[0][0], b.y_events[0][0][1], th
+
+
+@pytest.mark.parametrize("frac", [0.2, 0.7])
+def test_an_impulse_adds_its_speed_at_its_time(frac):
+    """A half step with an impulse equals the ODE solution with the jump at that time."""
+    theta0, omega0, theta1, m = 0.0, 0.31, 0.33, 0.04
+    free = halfstep.half_step(jnp.asarray(theta0), jnp.asarray(omega0), jnp.asarray(0.0),
+                              jnp.asarray(theta1), 0, TIED, (), CONFIG)
+    t_kick = frac * float(free.t)
+    conf = CONFIG.replace(segments=CONFIG.segments + 2)
+    h = halfstep.half_step(jnp.asarray(theta0), jnp.asarray(omega0), jnp.asarray(0.0),
+                           jnp.asarray(theta1), 0, TIED, (_train(m, t_kick),), conf)
+    t_ref, om_ref, th_kick = _reference_half_step(theta0, omega0, 0.0, theta1, t_kick, m)
+    assert abs(float(h.t) - t_ref) < 1e-9
+    assert abs(float(h.omega) - om_ref) < 1e-9
+    # Energy integral check: the jump adds exactly m at the kick angle.
+    w2 = (math.sqrt(omega0 ** 2 + 2 * (math.cos(theta0) - math.cos(th_kick))) + m) ** 2
+    assert abs(float(h.omega) - math.sqrt(w2 + 2 * (math.cos(th_kick) - math.cos(theta1)))) < 1e-9
+    assert float(h.t) < float(free.t) and float(h.omega) > float(free.omega)
+    assert abs(float(h.dy) - (-0.35) * float(h.t)) < 1e-12
+
+
+def test_an_impulse_in_the_second_half_acts_on_the_new_stance_leg():
+    """A kick after heel strike changes the second half only (and the device pays for it)."""
+    env0 = walker.Environment(TIED)
+    s0, o0 = walker.step(_state(), _controls(), jnp.asarray(0.0), True, env0, 0.0, CONFIG)
+    t_kick = float(o0.t_end_of_stance) + 0.3
+    conf = CONFIG.replace(segments=CONFIG.segments + 2)
+    s1, o1 = walker.step(_state(), _controls(), jnp.asarray(0.0), True,
+                         walker.Environment(TIED, (_train(0.03, t_kick),)), 0.0, conf)
+    for f in ("t_end_of_stance", "end_omega", "work_pushoff", "work_heelstrike"):
+        assert float(getattr(o1, f)) == float(getattr(o0, f))
+    assert float(o1.t_midstance) < float(o0.t_midstance)
+    assert float(s1[1]) > float(s0[1]) + 0.02
+
+
+def test_resolve_counts_the_impulses_a_half_step_can_hold():
+    p = replace_params(Params(), **{"exo_periodic.magnitude": 0.03, "exo_periodic.period": 3.5})
+    conf = cfg.resolve(Config(), TIED, p)
+    assert conf.devices == ("exo_periodic",)
+    assert conf.segments == CONFIG.segments + int(cfg.MAX_HALF_STEP // 3.5) + 1
+    assert REGISTRY["exo_periodic"].field == "exo_periodic"
+
+
+@pytest.mark.parametrize("name,value", [
+    ("exo_periodic.magnitude", -0.01), ("exo_periodic.magnitude", 0.5),
+    ("exo_periodic.period", 0.1), ("exo_periodic.phase", 1.5),
+    ("exo_periodic.start_time", -1.0), ("exo_periodic.nominal_lead", -0.1),
+])
+def test_out_of_range_values_are_refused_naming_the_field(name, value):
+    with pytest.raises(ValueError, match=name.replace(".", r"\.") + ".*allowed range"):
+        validate_params(replace_params(Params(), **{name: value}))
+
+
+def test_phase_gain_of_the_wrong_shape_is_refused():
+    with pytest.raises(ValueError, match=r"exo_periodic\.phase_gain.*shape"):
+        validate_params(replace_params(Params(), **{"exo_periodic.phase_gain": [0.5, 0.0, 1.0]}))
+
+
+def test_impulse_phase_measure():
+    """(t_imp - t_HS) / T_stride for the impulse within half a stride; NaN if none."""
+    dev = PeriodicExoskeleton(magnitude=0.03, period=4.0, phase=0.25, start_time=10.0)  # 11, 15, ..
+    ph = lambda t_hs, T: float(periodic.impulse_phase(dev, jnp.asarray(t_hs), jnp.asarray(T)))  # noqa: E731
+    assert ph(14.0, 3.6) == pytest.approx(1.0 / 3.6)
+    assert ph(16.0, 3.6) == pytest.approx(-1.0 / 3.6)
+    assert ph(13.0, 4.0) == -0.5                           # [-0.5, 0.5): 11 in, 15 out
+    assert math.isnan(ph(13.0, 2.0))                       # no impulse within half a stride
+    assert math.isnan(ph(5.0, 3.6))                        # before the start
+    assert math.isnan(float(periodic.impulse_phase(dev._replace(magnitude=0.0),
+                                                   jnp.asarray(14.0), jnp.asarray(3.6))))
+
+
+def test_phase_input_is_smooth_periodic_and_linear_near_zero():
+    e = jnp.asarray([-0.5, -0.01, 0.0, 0.01, 0.5, 0.99])
+    f = np.asarray(periodic.phase_input(e))
+    assert f[2] == 0.0 and abs(f[0]) < 1e-15 and abs(f[4]) < 1e-15
+    assert f[3] == pytest.approx(0.01, rel=2e-3) and f[1] == pytest.approx(-0.01, rel=2e-3)
+    assert f[5] == pytest.approx(f[1])
+    dev = PeriodicExoskeleton(magnitude=0.03, period=4.0, phase_gain=np.array([0.5, -0.2]),
+                              nominal_lead=1.0)
+    # Next impulse at 4.0 seen from t = 2.9: e = (4 - 2.9 - 1) / 4 = 0.025.
+    u = np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), True))
+    np.testing.assert_allclose(u, np.array([0.5, -0.2]) * float(periodic.phase_input(0.025)))
+    assert not np.any(np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), False)))
+
+
+# --- Claims of Fig. 2d (slow) ---------------------------------------------------------------
+
+P = 16
+WINDOW = 100   # last strides of the run
+
+
+def _run(name):
+    exp = experiments.get(name)
+    r = runner.run(exp, P, 0)
+    df = r.table(exp.protocol)
+    sp = df.pivot(index="stride", columns="participant", values="stride_period").to_numpy()
+    ph = df.pivot(index="stride", columns="participant", values="impulse_phase").to_numpy()
+    period_s = exp.settings["exo_periodic.period"] * C.time_unit(exp.protocol.leg_length)
+    phase0 = np.asarray(r.params.exo_periodic.phase)
+    return dict(exp=exp, sp=sp, ph=ph, period_s=period_s, phase0=phase0,
+                fallen=np.asarray(r.fallen))
+
+
+@pytest.fixture(scope="module")
+def faster():
+    return _run("periodic-exo-faster")
+
+
+@pytest.fixture(scope="module")
+def slower():
+    return _run("periodic-exo-slower")
+
+
+@pytest.fixture(scope="module")
+def faster_no_learning():
+    return _run("periodic-exo-faster-no-learning")
+
+
+@pytest.fixture(scope="module")
+def slower_no_learning():
+    return _run("periodic-exo-slower-no-learning")
+
+
+def _period_error(run):
+    """Per participant: |median stride period over the last strides / impulse period - 1|."""
+    return np.abs(np.nanmedian(run["sp"][-WINDOW:], axis=0) / run["period_s"] - 1.0)
+
+
+def _mean_phase(run):
+    """Per participant: circular mean and concentration of the impulse phase, last strides."""
+    z = np.nanmean(np.exp(2j * np.pi * run["ph"][-WINDOW:]), axis=0)
+    return np.angle(z) / (2 * np.pi), np.abs(z)
+
+
+def _natural_period_error(run):
+    """Before the impulses (baseline), the stride period is off the impulse period by ~5%."""
+    return np.abs(np.nanmedian(run["sp"][2:20]) / run["period_s"] - 1.0)
+
+
+def _check_entrains(run):
+    assert not run["fallen"].any()
+    # Initial phases spread over the cycle.
+    assert np.ptp(run["phase0"]) > 0.7
+    assert _natural_period_error(run) > 0.03
+    err = _period_error(run)
+    assert np.all(err < 0.005), err          # every participant: within 0.5% of the period
+    assert np.median(err) < 0.002
+    phase, conc = _mean_phase(run)
+    assert np.all(conc > 0.9), conc          # phase locked
+    assert np.all(np.abs(phase) < 0.2), phase  # near the heel strike (0)
+    return phase
+
+
+@pytest.mark.slow
+def test_faster_impulses_entrain_from_every_initial_phase(faster):
+    phase = _check_entrains(faster)
+    assert np.median(phase) < 0.0    # locks with the impulse a little before heel strike
+
+
+@pytest.mark.slow
+def test_slower_impulses_entrain_from_every_initial_phase(slower):
+    phase = _check_entrains(slower)
+    assert abs(np.median(phase)) < 0.1
+
+
+@pytest.mark.slow
+def test_controller_only_entrains_faster_impulses(faster_no_learning):
+    _check_entrains(faster_no_learning)
+
+
+@pytest.mark.slow
+def test_controller_only_also_entrains_slower_impulses(slower_no_learning):
+    """Unlike the paper's remark on prior models (entrainment without learning only for
+    higher frequencies), the controller with the phase input also entrains slower ones
+    (docs/beyond/periodic-exo.md)."""
+    _check_entrains(slower_no_learning)

@@ -236,9 +236,10 @@ _ALL = [
 
 # Periodic exoskeleton (Fig. 2d; devices/periodic.py). Chosen numbers (the paper states none):
 # tied belts at the default controller's nominal speed 0.35 (natural stride period 3.68 time
-# units, 1.146 s), 30 s without impulses, then one impulse per period of magnitude 0.03 (a jump
-# of ~10% of the mid-stance speed), period 5% shorter (3.50) or longer (3.85) than the natural
-# stride, initial phases uniform over the cycle, phase gain (0.5 rad, 0) per period.
+# units, 1.146 s), 30 s without impulses, then one impulse per period of magnitude 0.01 (a jump
+# of ~3% of the mid-stance speed, inside the range where entrainment holds: 0.04 is outside it
+# for faster impulses), period 4% shorter (3.53) or longer (3.83) than the natural stride,
+# initial phases uniform over the cycle, phase gain (0.5 rad, 0) per period of phase deviation.
 _PERIODIC_ON = 30.0 / _C_time_unit()   # 30 s (non-dimensional)
 _PERIODIC = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline"),
                          pr.Phase(600, -0.35, -0.35, "impulses")], ramp_s=3.0)
@@ -247,24 +248,24 @@ _NO_LEARNING = {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate
 
 def _periodic(tag, period, learn=True):
     name = f"periodic-exo-{tag}" + ("" if learn else "-no-learning")
-    how = "impulse period" + (" 5% shorter" if tag == "faster" else " 5% longer")
+    how = "impulse period" + (" 4% shorter" if tag == "faster" else " 4% longer")
     extra = "" if learn else ", learning and memory off (controller only)"
     return Experiment(
         name, "", "Fig. 2d",
-        f"tied 0.35, periodic propulsive impulses from 30 s (magnitude 0.03, {how} than the "
+        f"tied 0.35, periodic propulsive impulses from 30 s (magnitude 0.01, {how} than the "
         f"natural stride, phase gain 0.5 rad), initial phases spread over the cycle{extra}",
         _PERIODIC, 400,
-        {"exo_periodic.magnitude": 0.03, "exo_periodic.period": period,
+        {"exo_periodic.magnitude": 0.01, "exo_periodic.period": period,
          "exo_periodic.start_time": _PERIODIC_ON, "exo_periodic.phase_gain": [0.5, 0.0],
          **({} if learn else _NO_LEARNING)},
         varied={"exo_periodic.phase": (0.0, 1.0)}, records=("impulse_phase",))
 
 
 _ALL += [_periodic(tag, period, learn) for learn in (True, False)
-         for tag, period in (("faster", 3.50), ("slower", 3.85))]
+         for tag, period in (("faster", 3.53), ("slower", 3.83))]
 
 REGISTRY = {e.name: e for e in _ALL}
-ALIASES = {e.alias: e.name for e in _ALL}
+ALIASES = {e.alias: e.name for e in _ALL if e.alias}
 
 
 def get(name: str) -> Experiment:

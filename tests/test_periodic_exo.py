@@ -197,8 +197,8 @@ def slower_no_learning():
 
 
 def _period_error(run):
-    """Per participant: |median stride period over the last strides / impulse period - 1|."""
-    return np.abs(np.nanmedian(run["sp"][-WINDOW:], axis=0) / run["period_s"] - 1.0)
+    """Per participant: |mean stride period over the last strides / impulse period - 1|."""
+    return np.abs(np.nanmean(run["sp"][-WINDOW:], axis=0) / run["period_s"] - 1.0)
 
 
 def _mean_phase(run):
@@ -222,7 +222,7 @@ def _check_entrains(run):
     assert np.median(err) < 0.002
     phase, conc = _mean_phase(run)
     assert np.all(conc > 0.9), conc          # phase locked
-    assert np.all(np.abs(phase) < 0.2), phase  # near the heel strike (0)
+    assert np.all(np.abs(phase) < 0.15), phase  # near the heel strike (0)
     return phase
 
 
@@ -235,7 +235,7 @@ def test_faster_impulses_entrain_from_every_initial_phase(faster):
 @pytest.mark.slow
 def test_slower_impulses_entrain_from_every_initial_phase(slower):
     phase = _check_entrains(slower)
-    assert abs(np.median(phase)) < 0.1
+    assert np.median(phase) > 0.0    # ... and a little after it for slower impulses
 
 
 @pytest.mark.slow

@@ -156,6 +156,9 @@ def test_phase_input_is_smooth_periodic_and_linear_near_zero():
     u = np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), True))
     np.testing.assert_allclose(u, np.array([0.5, -0.2]) * float(periodic.phase_input(0.025)))
     assert not np.any(np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), False)))
+    # Before the first impulse (at start_time + phase * period) the phase is not sensed.
+    late = dev._replace(start_time=3.0)
+    assert not np.any(np.asarray(periodic.feedback(late, (), jnp.asarray(2.9), True)))
 
 
 # --- Claims of Fig. 2d (slow) ---------------------------------------------------------------

@@ -31,7 +31,8 @@ arrives at the heel strike)::
 
 ``f`` is smooth and periodic (no jump where the phase wraps) and vanishes
 with zero slope half a period away from the nominal. The even step gets no
-phase feedback. With the gains at 0 the impulse is only a mechanical
+phase feedback, nor does any step before the first impulse (the phase is
+sensed from the impulses felt). With the gains at 0 the impulse is only a mechanical
 perturbation.
 
 Recorded per stride (``impulse_phase``): the impulse's time after the
@@ -118,9 +119,10 @@ def feedback(dev: PeriodicExoskeleton, state, t, step_odd: bool):
     gain = jnp.asarray(dev.phase_gain)
     if not step_odd:
         return jnp.zeros_like(gain)
-    t_next, _ = train(dev).next_impulse(t)
+    f = train(dev)
+    t_next, _ = f.next_impulse(t)
     e = (t_next - t - dev.nominal_lead) / dev.period
-    on = jnp.isfinite(t_next) & (dev.magnitude != 0)
+    on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)   # felt one already
     return gain * jnp.where(on, phase_input(jnp.where(on, e, 0.0)), 0.0)
 
 

@@ -33,7 +33,8 @@ SETTING = {"LearningRate": "learning_rate", "LearningRateTowardMemory": "memory_
 
 def test_every_run_type_has_an_experiment(release):
     assert set(release) == set(ex.ALIASES)
-    assert len(ex.REGISTRY) == 45
+    # The release's 45 run types, each once; experiments beyond the release have no alias.
+    assert len([e for e in ex.REGISTRY.values() if e.alias]) == 45
 
 
 def test_noiseless_schedules_match(release):

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import constants as C
 from . import spec as sp
-from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO
+from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO, PeriodicExoskeleton
 from .explicit import ExplicitFeedback
 from .spec import Spec
 from .swing import Body
@@ -43,6 +43,7 @@ class Params(NamedTuple):
     prediction_error_threshold: Annotated[float, Spec("|residual| of the cost model above which the gradient is zeroed (Config.prediction_error_gate)", "cost units", lo=0.0, finite=False)] = math.inf
     exo: Exoskeleton = NO_EXO
     exo_delayed: DelayedExoskeleton = DelayedExoskeleton()
+    exo_periodic: PeriodicExoskeleton = PeriodicExoskeleton()
     body: Body = Body()
     explicit: ExplicitFeedback = ExplicitFeedback()
 

@@ -5,21 +5,12 @@ stride, over the participants still walking; phases are shaded and labelled;
 a survivors panel (with a tick per fall) is added when anyone fell.
 """
 
+from typing import Callable, NamedTuple
+
 import numpy as np
 
 from . import constants as C
 from . import writing
-
-
-#: Extra panels, drawn (below the first two) when their trigger column is in the table:
-#: ``(trigger column, columns to plot, y label)``.
-EXTRA_PANELS = [
-    ("foot_mass_1", ("foot_mass_1", "foot_mass_2"), "foot mass\n(body masses)"),
-    ("foot_mass_1", ("step_length_asymmetry",), "step length asymmetry,\n(loaded - unloaded)/\n"
-                                                 "(loaded + unloaded)"),
-    ("foot_mass_1", ("step_time_asymmetry",), "step time asymmetry\n(stance, eq. 9),\n"
-                                               "(loaded - unloaded)/(sum)"),
-]
 
 
 def _band(ax, df, col, color, **kw):
@@ -55,6 +46,68 @@ def _phases(ax_top, axes, df):
             right = mid + width / 2
 
 
+class Panel(NamedTuple):
+    """An experiment-specific panel, drawn below the first two when ``when(df, exp)``.
+
+    Attributes:
+      columns: table columns plotted against stride.
+      ylabel: the panel's y label (with the unit).
+      when: ``(df, exp) -> bool``: whether the run shows this panel.
+      lines: one line per participant (True) or the median and interquartile
+        band of each column (False).
+      ref: ``exp -> (y, label)`` of a dashed reference line, or None (a
+        banded single column gets a thin zero line).
+    """
+
+    columns: tuple
+    ylabel: str
+    when: Callable
+    lines: bool = False
+    ref: Callable | None = None
+
+
+def _has(column):
+    return lambda df, exp: column in df.columns and bool(np.isfinite(df[column]).any())
+
+
+def _periodic_exo(df, exp) -> bool:
+    return float(np.max(exp.settings.get("exo_periodic.magnitude", 0.0))) != 0.0
+
+
+#: Experiment-specific panels, in order (add one entry for a new mechanism's columns).
+EXTRA_PANELS = [
+    Panel(("foot_mass_1", "foot_mass_2"), "foot mass\n(body masses)", _has("foot_mass_1")),
+    Panel(("step_length_asymmetry",), "step length asymmetry,\n(loaded - unloaded)/\n"
+          "(loaded + unloaded)", _has("foot_mass_1")),
+    Panel(("step_time_asymmetry",), "step time asymmetry\n(stance, eq. 9),\n"
+          "(loaded - unloaded)/(sum)", _has("foot_mass_1")),
+    Panel(("stride_period",), "stride period (s)", _periodic_exo, lines=True,
+          ref=lambda exp: (exp.settings["exo_periodic.period"]
+                           * C.time_unit(exp.protocol.leg_length), "impulse period")),
+    Panel(("impulse_phase",), "impulse phase\n(fraction of stride,\n0: heel strike)",
+          _has("impulse_phase"), lines=True, ref=lambda exp: (0.0, "heel strike")),
+]
+
+
+def _panel(ax, df, panel: Panel, exp):
+    if panel.lines:
+        for _, part in df.groupby("participant"):
+            ax.plot(part.stride, part[panel.columns[0]], lw=0.7, alpha=0.8)
+    else:
+        for c, col in enumerate(panel.columns):
+            _band(ax, df, col, f"C{4 + c}", label=col, ls="-" if c == 0 else "--")
+        if len(panel.columns) > 1:
+            ax.legend(loc="best", fontsize=7, ncol=len(panel.columns))
+            ax.margins(y=0.3)
+    if panel.ref is not None:
+        y, label = panel.ref(exp)
+        ax.axhline(y, color="k", ls="--", lw=1, label=label)
+        ax.legend(loc="best", fontsize=7)
+    elif not panel.lines and len(panel.columns) == 1:
+        ax.axhline(0, color="0.5", lw=0.5)
+    ax.set_ylabel(panel.ylabel, fontsize=8)
+
+
 def save_panels(df, exp, path, overrides=None):
     """Write the run's figure (PNG at ``path``); returns ``path``.
 
@@ -72,7 +125,7 @@ def save_panels(df, exp, path, overrides=None):
     walking = df[~df.fallen]
     n_part = df.participant.nunique()
     fall_at = df[df.fallen].groupby("participant")["stride"].min()
-    extra = [(cols, label) for trigger, cols, label in EXTRA_PANELS if trigger in df.columns]
+    extra = [p for p in EXTRA_PANELS if p.when(df, exp)]
     n_ax = 3 + len(extra) + bool(len(fall_at))
     fig, axes = plt.subplots(n_ax, 1, figsize=(8, 2.2 * n_ax + 1.2), sharex=True)
     su = C.speed_unit(exp.protocol.leg_length)
@@ -91,16 +144,8 @@ def save_panels(df, exp, path, overrides=None):
         axes[1].axhline(0, color="0.5", lw=0.5)
         axes[1].set_ylabel("step length asymmetry,\n(fast - slow)/(fast + slow)\n(non-dim)",
                            fontsize=8)
-    for j, (cols, label) in enumerate(extra):
-        ax = axes[2 + j]
-        for c, col in enumerate(cols):
-            _band(ax, walking, col, f"C{4 + c}", label=col, ls="-" if c == 0 else "--")
-        if len(cols) > 1:
-            ax.legend(loc="best", fontsize=7, ncol=len(cols))
-            ax.margins(y=0.3)
-        else:
-            ax.axhline(0, color="0.5", lw=0.5)
-        ax.set_ylabel(label, fontsize=8)
+    for j, panel in enumerate(extra):
+        _panel(axes[2 + j], walking, panel, exp)
     k = 2 + len(extra)
     _band(axes[k], walking, "metabolic_rate_calorimetry", "C3")
     axes[k].set_ylabel("metabolic rate,\ncalorimetry (non-dim,\nM g^1.5 L^0.5)", fontsize=8)

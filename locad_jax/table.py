@@ -73,6 +73,11 @@ COLUMNS = {
                             "module's change to the odd step's nominal step length (the even "
                             "step's gets minus it), gain x the previous stride's "
                             "step_length_asymmetry_belt1fast; 0 while it is off"),
+    "impulse_phase": ("fraction of the stride", "periodic exoskeleton: the impulse's time after "
+                      "the stride's first heel strike (end of the odd step's stance, the foot "
+                      "landing on belt 2) as a fraction of the stride period, for the impulse "
+                      "within half a stride of it, in [-0.5, 0.5); NaN where there is no "
+                      "impulse"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
@@ -82,6 +87,7 @@ COLUMNS = {
 EXTRA_COLUMNS = {
     "foot_mass": lambda m: {"foot_mass_1": m[..., 0], "foot_mass_2": m[..., 1]},
     "explicit_correction": lambda a: {"explicit_correction": a[..., 0]},
+    "impulse_phase": lambda a: {"impulse_phase": a},
 }
 
 #: Description of a sweep's grid-parameter columns.

@@ -23,7 +23,7 @@ RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
     "memory_M", "memory_e", "memory_cos", "v_belt", "theta_end", "push_off", "step_time",
     "first_half_time", "stance_time", "step_energy", "work_pushoff", "work_heelstrike",
-    "fallen",
+    "fallen", "proprio_correction", "common_speed",
 )
 MEMORY_DERIVATIVES = ("forward", "exact")
 #: Longest half step the segment count allows for (non-dimensional; a normal one lasts ~0.85).
@@ -89,6 +89,9 @@ class Config:
             bad("objective", f"must be one of {tuple(objective.REGISTRY)}")
         if self.sensing not in sensing.REGISTRY:
             bad("sensing", f"must be one of {tuple(sensing.REGISTRY)}")
+        need = objective.REGISTRY[self.objective].sensing
+        if need is not None and self.sensing != need:
+            bad("sensing", f"objective {self.objective!r} needs sensing {need!r}")
         if self.devices is not None:
             object.__setattr__(self, "devices", tuple(self.devices))
             unknown = [d for d in self.devices if d not in dev.REGISTRY]

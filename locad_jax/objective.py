@@ -6,11 +6,20 @@ with the stride's per-step outputs (:class:`locad_jax.walker.StepOut` of
 (2,) arrays). The release's is ``J = lambda f_energy + (1 - lambda) 10 f_sym``
 with the stride's energy rate and the squared difference of the two steps'
 end-of-stance angles; ``energy`` and ``symmetry`` are its two ends.
+
+An objective that needs what was sensed (``Objective.sensed``) is called
+``cost(state, outs, params, sensed)`` with a :class:`Sensed`, and may name
+the sensing path it needs (``Objective.sensing``, checked by
+:class:`locad_jax.config.Config`): ``task_error``
+(:mod:`locad_jax.task_error`, Fig. 8b-c) reads the observer's common
+belt-speed estimate.
 """
 
 from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
+
+from . import task_error as _te
 
 SYMMETRY_SCALE = 10.0
 
@@ -37,12 +46,34 @@ def sensed(J, z_mult, z_add, params):
     return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
 
 
+class Sensed(NamedTuple):
+    """What a stride sensed, for objectives that need it.
+
+    Attributes:
+      midstance: (2, 5) mid-stance states reached by the stride's odd and even steps.
+      sensing: the sensing path's state after the stride (``Carry.sensing``).
+    """
+
+    midstance: jnp.ndarray
+    sensing: tuple
+
+
 class Objective(NamedTuple):
-    """A registered objective (static)."""
+    """A registered objective (static).
+
+    Attributes:
+      name: its ``Config.objective`` name.
+      init: ``init(params) -> state``.
+      cost: ``cost(state, outs, params[, sensed]) -> (state, J)``.
+      sensed: whether ``cost`` takes the stride's :class:`Sensed`.
+      sensing: the ``Config.sensing`` path it needs, or None (any).
+    """
 
     name: str
     init: Callable
     cost: Callable
+    sensed: bool = False
+    sensing: str | None = None
 
 
 def _stateless(name, fn):
@@ -55,4 +86,5 @@ REGISTRY = {o.name: o for o in (
                                                            p.lambda_energy)[0]),
     _stateless("energy", lambda o, p: energy_rate(o.energy, o.step_time)),
     _stateless("symmetry", lambda o, p: SYMMETRY_SCALE * symmetry_cost(o.theta_end)),
+    Objective("task_error", lambda params: (), _te.cost, sensed=True, sensing="observer"),
 )}

@@ -17,6 +17,8 @@ import numpy as np
 from . import constants as C
 from . import spec as sp
 from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO
+from .observer import ObserverParams
+from .task_error import TaskErrorParams
 from .spec import Spec
 
 _RATE = "per stride"
@@ -41,6 +43,8 @@ class Params(NamedTuple):
     prediction_error_threshold: Annotated[float, Spec("|residual| of the cost model above which the gradient is zeroed (Config.prediction_error_gate)", "cost units", lo=0.0, finite=False)] = math.inf
     exo: Exoskeleton = NO_EXO
     exo_delayed: DelayedExoskeleton = DelayedExoskeleton()
+    observer: ObserverParams = ObserverParams()
+    task_error: TaskErrorParams = TaskErrorParams()
 
 
 def specs(params: Params | None = None) -> dict:

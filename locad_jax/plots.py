@@ -44,6 +44,14 @@ def _phases(ax_top, axes, df):
             right = mid + width / 2
 
 
+#: Extra panels drawn when their columns are in the table: ``(columns, y label)``;
+#: each column is a median and interquartile band, with a zero line.
+EXTRA_PANELS = [
+    (("proprio_correction_1", "proprio_correction_2"),
+     "proprioceptive\ncorrection dv_k\n(non-dim sqrt(g L))"),
+]
+
+
 def save_panels(df, exp, path, overrides=None):
     """Write the run's figure (PNG at ``path``); returns ``path``.
 
@@ -61,8 +69,9 @@ def save_panels(df, exp, path, overrides=None):
     walking = df[~df.fallen]
     n_part = df.participant.nunique()
     fall_at = df[df.fallen].groupby("participant")["stride"].min()
-    fig, axes = plt.subplots(3 + bool(len(fall_at)), 1, figsize=(8, 2.2 * (3 + bool(len(fall_at)))
-                                                                 + 1.2), sharex=True)
+    extra = [(cols, label) for cols, label in EXTRA_PANELS if all(c in df for c in cols)]
+    n_ax = 3 + len(extra) + bool(len(fall_at))
+    fig, axes = plt.subplots(n_ax, 1, figsize=(8, 2.2 * n_ax + 1.2), sharex=True)
     su = C.speed_unit(exp.protocol.leg_length)
     speeds = walking.assign(belt1=-walking.v_belt1 * su, belt2=-walking.v_belt2 * su)
     _band(axes[0], speeds, "belt1", "C0", label="belt 1")
@@ -81,14 +90,21 @@ def save_panels(df, exp, path, overrides=None):
                            fontsize=8)
     _band(axes[2], walking, "metabolic_rate_calorimetry", "C3")
     axes[2].set_ylabel("metabolic rate,\ncalorimetry (non-dim,\nM g^1.5 L^0.5)", fontsize=8)
+    for j, (cols, label) in enumerate(extra):
+        ax = axes[3 + j]
+        for c, col in enumerate(cols):
+            _band(ax, walking, col, f"C{4 + c}", label=col, ls="-" if c == 0 else "--")
+        ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(loc="best", fontsize=7)
     if len(fall_at):
         alive = (~df.fallen).groupby(df.stride).sum()
-        axes[3].step(alive.index, alive.to_numpy(), where="post", color="k", lw=1)
-        axes[3].plot(fall_at.to_numpy(), [-0.1 * n_part] * len(fall_at), "|", color="C3",
+        axes[-1].step(alive.index, alive.to_numpy(), where="post", color="k", lw=1)
+        axes[-1].plot(fall_at.to_numpy(), [-0.1 * n_part] * len(fall_at), "|", color="C3",
                      ms=8, label="a fall")
-        axes[3].set_ylim(-0.2 * n_part, 1.1 * n_part)
-        axes[3].set_ylabel("participants\nwalking")
-        axes[3].legend(loc="lower left", fontsize=7)
+        axes[-1].set_ylim(-0.2 * n_part, 1.1 * n_part)
+        axes[-1].set_ylabel("participants\nwalking")
+        axes[-1].legend(loc="lower left", fontsize=7)
     axes[-1].set_xlabel("stride")
     _phases(axes[0], axes, df)
     sets = ", ".join(f"{k}={v:g}" for k, v in (overrides or {}).items())

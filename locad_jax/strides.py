@@ -95,13 +95,19 @@ def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: C
       ``(s_next (5,), outs, sense_state, device_states)`` with ``outs`` a
       :class:`~locad_jax.walker.StepOut` of (2,) arrays (odd, even step).
     """
+    return _walk(s, p_try, t, params, z_velocity, schedule, config, sense_state,
+                 device_states)[:4]
+
+
+def _walk(s, p_try, t, params, z_velocity, schedule, config, sense_state, device_states):
+    """:func:`walk_components`, also returning the (2, 5) mid-stance states the steps reach."""
     gains = params.gains * params.gain_scaling
     zero = jnp.zeros((), dtype=p_try.dtype)
     noms = (jnp.concatenate([p_try[0:3], jnp.stack([zero, zero])]), p_try[3:8])
     path = sensing.REGISTRY[config.sensing]
     devs = config.device_list
     groups = [getattr(params, d.field) for d in devs]
-    outs = []
+    outs, mids = [], []
     for k, odd in enumerate((True, False)):
         v_stance = sch.speed(schedule, t, 0 if odd else 1)
         sense_state, obs = path.observe(sense_state, s, v_stance, z_velocity[k], params)
@@ -112,8 +118,9 @@ def walk_components(s, p_try, t, params: Params, z_velocity, schedule, config: C
                               for d, g, st in zip(devs, groups, device_states))
         t = o.t_midstance
         outs.append(o)
+        mids.append(s)
     outs = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), *outs)
-    return s, outs, sense_state, device_states
+    return s, outs, sense_state, device_states, jnp.stack(mids)
 
 
 def walk(s, p_try, t, params: Params, z_velocity, schedule, config: Config):
@@ -138,10 +145,12 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     p_good = carry.p_good + mu.dm + dg
     p_try = p_good + xi
     # 6. Walk one stride.
-    s_next, outs, sense_state, dev_states = walk_components(
+    s_next, outs, sense_state, dev_states, mids = _walk(
         carry.s, p_try, carry.t, params, z.velocity, schedule, config, carry.sensing, carry.devices)
     # 7. Cost, as sensed.
-    obj_state, J_true = objective.REGISTRY[config.objective].cost(carry.objective, outs, params)
+    obj = objective.REGISTRY[config.objective]
+    sensed = (objective.Sensed(mids, sense_state),) if obj.sensed else ()
+    obj_state, J_true = obj.cost(carry.objective, outs, params, *sensed)
     J = objective.sensed(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
@@ -174,6 +183,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         step_time=outs.step_time, first_half_time=outs.first_half_time, stance_time=stance,
         step_energy=outs.energy, work_pushoff=outs.work_pushoff,
         work_heelstrike=outs.work_heelstrike,
+        **sensing.REGISTRY[config.sensing].records(sense_state),
     )
     rec = {k: jnp.where(stop, jnp.nan, v) for k, v in rec.items() if k in config.record}
     if "fallen" in config.record:

@@ -63,13 +63,27 @@ COLUMNS = {
                        "column except participant and stride is NaN and phase is 'fallen'"),
     **{f"p_{j + 1}": ("non-dim", f"controller feedforward term {j + 1} after the stride's "
                                  f"update ({d})") for j, d in enumerate(_P)},
+    "proprio_correction_1": ("non-dim (sqrt(g L)), belt speed magnitude", "observer "
+                             "experiments: leg 1's proprioceptive correction dv_1 after the "
+                             "stride (eqs. 10-11), belt 1's sensed speed magnitude minus the "
+                             "common estimate: positive on the faster belt; the controller "
+                             "sees omega - recalibration * dv_1"),
+    "proprio_correction_2": ("non-dim (sqrt(g L)), belt speed magnitude", "as "
+                             "proprio_correction_1, for leg 2 (belt 2)"),
+    "common_speed_estimate": ("non-dim (sqrt(g L)), belt speed magnitude", "observer "
+                              "experiments: the common belt-speed estimate v_common of eq. 11 "
+                              "after the stride (positive: the treadmill's speed magnitude)"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
 
 #: Columns of optional records (an experiment's ``records``): ``{record: fn}`` with
 #: ``fn(array (P, R, ...)) -> {column: (P, R) array}``; their units are in COLUMNS.
-EXTRA_COLUMNS = {}
+EXTRA_COLUMNS = {
+    "proprio_correction": lambda a: {"proprio_correction_1": a[..., 0],
+                                     "proprio_correction_2": a[..., 1]},
+    "common_speed": lambda a: {"common_speed_estimate": a},
+}
 
 #: Description of a sweep's grid-parameter columns.
 GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter at the point "

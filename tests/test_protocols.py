@@ -33,7 +33,7 @@ SETTING = {"LearningRate": "learning_rate", "LearningRateTowardMemory": "memory_
 
 def test_every_run_type_has_an_experiment(release):
     assert set(release) == set(ex.ALIASES)
-    assert len(ex.REGISTRY) == 45
+    assert len([e for e in ex.REGISTRY.values() if e.alias]) == 45
 
 
 def test_noiseless_schedules_match(release):

@@ -1,0 +1,247 @@
+"""Rival theories of split-belt adaptation (paper Figs. 8-9; docs/beyond/rival-theories.md).
+
+Components: the belt-speed observer (eqs. 10-11, sensing path ``observer``)
+and the kinematic task error (objective ``task_error``). Claims: one small
+population per theory on a shortened classic split-belt protocol (the
+classic protocol's speeds, 60 s tied baseline, the split held, then a short
+tied post-adaptation; each theory applied as its config + settings).
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from locad_jax import experiments as ex
+from locad_jax import observer, protocols as pr, runner, task_error as te
+from locad_jax.config import Config
+from locad_jax.params import Params, replace_params, validate_params
+from locad_jax.simulation import participant_keys, simulate
+from locad_jax import sensing
+from locad_jax.table import COLUMNS
+
+RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-realignment-50",
+          "proprioceptive-realignment-100")
+
+
+# ---------------------------------------------------------------- validation, registry
+
+def test_task_error_needs_the_observer():
+    with pytest.raises(ValueError, match="sensing.*needs sensing 'observer'"):
+        Config(objective="task_error")
+    Config(objective="task_error", sensing="observer")
+
+
+@pytest.mark.parametrize("name,value", [("observer.recalibration", 1.5),
+                                        ("observer.common_rate", -0.1),
+                                        ("observer.correction_rate", 2.0),
+                                        ("task_error.weight_speed", -1.0)])
+def test_bad_parameters_are_refused(name, value):
+    with pytest.raises(ValueError, match=name.replace(".", r"\.")):
+        validate_params(replace_params(Params(), **{name: value}))
+
+
+def test_rival_experiments_are_theories_on_the_classic_protocol():
+    classic = ex.get("classic-split-belt")
+    for name in RIVALS:
+        e = ex.get(name)
+        config, settings = ex.RIVAL_THEORIES[name]
+        assert e.protocol == classic.protocol and e.n_strides == classic.n_strides
+        assert e.config == config and e.settings == settings
+        Config(**config)
+        validate_params(e.params())
+    sym = ex.get("symmetry-only")
+    assert sym.settings == ex.get("classic-split-belt-pure-symmetry").settings
+    for name in ("proprioceptive-realignment-50", "proprioceptive-realignment-100"):
+        e = ex.get(name)
+        assert "proprio_correction" in e.records
+        assert e.params().observer.recalibration == int(name.rsplit("-", 1)[1]) / 100
+    for col in ("proprio_correction_1", "proprio_correction_2", "common_speed_estimate"):
+        assert col in COLUMNS
+
+
+# ---------------------------------------------------------------- the observer
+
+def _feed(b_odd, b_even, strides, g=observer.ObserverParams()):
+    """Observer states after each stride fed sensed belt speeds b_odd, b_even."""
+    def stride(state, _):
+        for b in (b_odd, b_even):
+            state, _ = observer.sense(state, jnp.asarray(b), jnp.asarray(0.0), g)
+        return state, state
+
+    return jax.lax.scan(stride, observer.init(None), None, length=strides)[1]
+
+
+def test_observer_tied_belts_converges_to_the_common_speed_without_correction():
+    st = _feed(0.35, 0.35, 300)
+    np.testing.assert_allclose(st.v_common[-1], 0.35, atol=1e-12)
+    np.testing.assert_allclose(st.correction, 0.0, atol=1e-12)
+
+
+def test_observer_split_belts_fast_leg_positive_slow_leg_negative():
+    g = observer.ObserverParams(common_rate=0.1, correction_rate=0.005)
+    st = _feed(0.5, 0.25, 3000, g)
+    assert abs(st.v_common[-1] - 0.375) < 0.01           # the mean belt speed (after a slow step)
+    d1, d2 = st.correction[-1]
+    assert d1 > 0.1 and d2 < -0.1                        # the fast belt is belt 1
+    assert abs(d1 - 0.125) < 0.01 and abs(d2 + 0.125) < 0.01
+    # slow: the correction grows over hundreds of strides, not within a few
+    assert st.correction[10, 0] < 0.1 * d1
+    swapped = _feed(0.25, 0.5, 3000, g)
+    assert swapped.correction[-1, 0] < -0.1 and swapped.correction[-1, 1] > 0.1
+
+
+def test_observer_recalibrates_proprioception_only():
+    st = observer.ObserverState(jnp.asarray(True), jnp.asarray(1, jnp.int32),
+                                jnp.asarray(0.375), jnp.asarray([0.1, -0.12]))
+    for r in (0.0, 0.5, 1.0):
+        g = observer.ObserverParams(recalibration=r)
+        _, omega_hat = observer.sense(st, jnp.asarray(0.3), jnp.asarray(0.01), g)
+        assert float(omega_hat) == pytest.approx(0.3 + r * 0.12)     # leg 2's correction
+    params = Params()._replace(observer=observer.ObserverParams(recalibration=1.0))
+    s = jnp.asarray([0.0, 0.3, 0.0, 0.0, 0.35])
+    _, obs = sensing.REGISTRY["observer"].observe(st, s, jnp.asarray(-0.29), 0.0, params)
+    assert float(obs.v_lab) == pytest.approx(0.3 - 0.29)                # vision untouched
+
+
+@pytest.mark.slow
+def test_observer_without_recalibration_walks_as_the_release():
+    sched = [[0.0, -0.375, -0.375], [10.0, -0.375, -0.375], [40.0, -0.5, -0.25]]
+    key = participant_keys(0, 1)[0]
+    base = simulate(key, Params(), sched, Config(n_strides=40)).records
+    obs = simulate(key, Params(), sched, Config(n_strides=40, sensing="observer")).records
+    for k in ("J", "theta_end", "p_good", "state"):
+        np.testing.assert_array_equal(base[k], obs[k])
+    assert obs["proprio_correction"][-1, 0] > 0 > obs["proprio_correction"][-1, 1]
+
+
+# ---------------------------------------------------------------- the task error
+
+def test_task_error_zero_at_tied_kinematics_and_weighted():
+    v = 0.35
+    ref = np.asarray(te.expected(v))
+    np.testing.assert_allclose(ref, te.TIED_KINEMATICS[4], rtol=1e-12)   # 0.35 is a node
+    theta = np.arcsin(ref[1] / 2)
+    outs = type("O", (), {"theta_end": jnp.asarray([theta, theta]),
+                          "step_time": jnp.asarray([ref[2], ref[2]])})()
+    mid = jnp.zeros((2, 5)).at[:, 1].set(ref[0])
+    g = te.TaskErrorParams()
+    assert float(te.error(outs, mid, v, g)) == pytest.approx(0.0, abs=1e-20)
+    mid2 = mid.at[0, 1].set(1.1 * ref[0])                                # 10% speed error
+    assert float(te.error(outs, mid2, v, g)) == pytest.approx(10 * 0.01 / 2)
+    only_length = g._replace(weight_speed=0.0)
+    assert float(te.error(outs, mid2, v, only_length)) == pytest.approx(0.0, abs=1e-20)
+
+
+def test_tied_memory_is_monotone_in_speed():
+    k = te.TIED_KINEMATICS
+    assert np.all(np.diff(k[:, 0]) > 0) and np.all(np.diff(k[:, 1]) > 0)   # faster, longer
+    assert np.all(np.diff(k[:, 2]) < 0)                                    # shorter steps
+
+
+@pytest.mark.slow
+def test_tied_memory_table_is_the_default_controllers_tied_walking():
+    np.testing.assert_allclose(te.tied_kinematics(), te.TIED_KINEMATICS, rtol=1e-9, atol=1e-12)
+
+
+# ---------------------------------------------------------------- claims (slow)
+
+P = 8
+SHORT = pr.Protocol([pr.Phase(60, pr.TIED, pr.TIED, "baseline"),
+                     pr.Phase(1790, pr.FAST, pr.SLOW, "adaptation")])
+
+
+@functools.lru_cache(maxsize=None)
+def pair(first, second, n_strides):
+    """Per-stride medians of two theories sharing a config, P participants each, simulated
+    as one block of 2P rows (the same P participant keys for both: common random numbers)
+    on the short protocol; ``{name: DataFrame indexed by stride}``."""
+    exps = [ex.get(n)._replace(protocol=SHORT) for n in (first, second)]
+    assert exps[0].config == exps[1].config and exps[0].records == exps[1].records
+    keys = participant_keys(0, P)
+    pops = [e.population(keys) for e in exps]
+    params = jax.tree_util.tree_map(
+        lambda a, b: jnp.concatenate([jnp.broadcast_to(a, (P,) + jnp.shape(a)),
+                                      jnp.broadcast_to(b, (P,) + jnp.shape(b))]),
+        pops[0][0], pops[1][0])
+    record = runner.TABLE_RECORDS + tuple(exps[0].records)
+    r = runner.run_population(jnp.concatenate([keys, keys]), params, pops[0][1], n_strides,
+                              record, config=exps[0].config)
+    assert not r.fallen.any(), (first, second)
+    df = r.table(SHORT)
+    out = {}
+    for j, name in enumerate((first, second)):
+        part = df[(df.participant >= j * P) & (df.participant < (j + 1) * P)]
+        out[name] = part.groupby("stride").median(numeric_only=True)
+    return out
+
+
+def split_stride(m):
+    """First stride on split belts."""
+    return int(np.argmax(np.abs(m.v_belt1.to_numpy() - m.v_belt2.to_numpy()) > 0.2))
+
+
+def window(m, col, a, b):
+    """Median of the population median over strides a .. b - 1 after the split."""
+    k = split_stride(m)
+    return float(np.median(m[col].to_numpy()[k + a:k + b]))
+
+
+N_LEARN = 1100      # 55 tied strides, then ~1045 on split belts
+N_REALIGN = 700     # 55 tied, ~645 split: the corrections' time constant is 200 strides
+
+
+def test_symmetry_only_reaches_symmetry_unlike_energy():
+    runs = pair("classic-split-belt", "symmetry-only", N_LEARN)
+    sym, energy = runs["symmetry-only"], runs["classic-split-belt"]
+    assert window(sym, "step_length_asymmetry", 0, 10) < -0.12          # the split's transient
+    assert abs(window(sym, "step_length_asymmetry", 945, 1045)) < 0.01   # perfect symmetry
+    assert window(energy, "step_length_asymmetry", 945, 1045) > 0.02     # energy: positive
+
+
+def energy_windows(m, end, width=50):
+    """Medians of the energy rate over consecutive windows after the split's first 10
+    strides, up to ``end`` strides after the split."""
+    return np.asarray([window(m, "energy_rate", a, a + width) for a in range(10, end - width + 1,
+                                                                              width)])
+
+
+def test_task_error_a_positive_asymmetry_with_non_monotonic_energy():
+    m = pair("task-error-a", "task-error-b", N_LEARN)["task-error-a"]
+    assert window(m, "step_length_asymmetry", 0, 10) < -0.12
+    assert window(m, "step_length_asymmetry", 945, 1045) > 0.03          # positive, as in experiment
+    e = energy_windows(m, 1045)
+    assert e.min() < e[0] - 0.03                                        # energy first falls ...
+    assert e[-1] > e.min() + 0.005                                      # ... then rises again
+
+
+def test_task_error_b_reaches_symmetry_with_falling_energy():
+    # The paper's other weighting stops at substantially negative asymmetry; this one
+    # (step length and step time) does not: it reaches symmetry (docs/beyond/rival-theories.md).
+    m = pair("task-error-a", "task-error-b", N_LEARN)["task-error-b"]
+    assert window(m, "step_length_asymmetry", 0, 10) < -0.12
+    assert abs(window(m, "step_length_asymmetry", 945, 1045)) < 0.01
+    e = energy_windows(m, 1045)
+    assert e[-1] < e[0] - 0.03                                          # energy falls ...
+    assert e[-1] < e.min() + 0.002                                      # ... and does not rise again
+
+
+def test_proprioceptive_realignment():
+    runs = pair("proprioceptive-realignment-50", "proprioceptive-realignment-100", N_REALIGN)
+    end = {}
+    for name, m in runs.items():
+        on_tied = (m.v_belt1 == m.v_belt2).to_numpy()
+        tied = m[["proprio_correction_1", "proprio_correction_2"]].to_numpy()[on_tied]
+        assert np.abs(tied).max() < 1e-9                                # none on tied belts
+        c1 = window(m, "proprio_correction_1", 545, 645)
+        c2 = window(m, "proprio_correction_2", 545, 645)
+        assert c1 > 0.1 and c2 < -0.1                                   # fast leg +, slow leg -
+        assert window(m, "proprio_correction_1", 0, 10) < 0.2 * c1      # it grows slowly
+        first = window(m, "step_length_asymmetry", 0, 10)
+        end[name] = window(m, "step_length_asymmetry", 545, 645)
+        assert first < -0.12
+        assert first + 0.03 < end[name] < -0.02                         # reduced, still negative
+        assert window(m, "energy_rate", 545, 645) < window(m, "energy_rate", 0, 10) - 0.005
+    assert end["proprioceptive-realignment-100"] > end["proprioceptive-realignment-50"] + 0.01

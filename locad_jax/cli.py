@@ -284,7 +284,7 @@ def cmd_experiments(args):
     from . import experiments
 
     for e in experiments.REGISTRY.values():
-        print(f"{e.name:32s} {e.figure:20s} {e.description}  [{e.alias}]")
+        print(f"{e.name:32s} {e.figure:20s} {e.description}" + (f"  [{e.alias}]" if e.alias else ""))
 
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter):

@@ -108,13 +108,36 @@ def test_observer_recalibrates_proprioception_only():
 
 @pytest.mark.slow
 def test_observer_without_recalibration_walks_as_the_release():
-    sched = [[0.0, -0.375, -0.375], [10.0, -0.375, -0.375], [40.0, -0.5, -0.25]]
-    key = participant_keys(0, 1)[0]
-    base = simulate(key, Params(), sched, Config(n_strides=40)).records
-    obs = simulate(key, Params(), sched, Config(n_strides=40, sensing="observer")).records
-    for k in ("J", "theta_end", "p_good", "state"):
-        np.testing.assert_array_equal(base[k], obs[k])
-    assert obs["proprio_correction"][-1, 0] > 0 > obs["proprio_correction"][-1, 1]
+    """Sensing path ``observer`` at recalibration 0: the same steps, bitwise, over strides
+    of a split (the learner then sees identical inputs)."""
+    from locad_jax import schedule as sch, strides
+    from locad_jax.config import resolve
+    from locad_jax.params import as_arrays
+
+    schedule = sch.make_schedule([[0.0, -0.375, -0.375], [3.0, -0.375, -0.375],
+                                  [6.0, -0.5, -0.25]])
+    from locad_jax import constants as C
+
+    params = as_arrays(Params(velocity_noise=0.01))
+    p = jnp.asarray(C.DEFAULT_P) + 0.002 * jnp.arange(8) / 8
+    z = jnp.asarray([0.3, -0.2])
+
+    def run(name):
+        cfg = resolve(Config(n_strides=1, sensing=name), schedule, params)
+        c = strides.init_carry(schedule, cfg, params=params)
+
+        def body(carry, _):
+            s_, t, ss = carry
+            s_, outs, ss, _, _ = strides._walk(s_, p, t, params, z, schedule, cfg, ss, ())
+            return (s_, outs.t_midstance[1], ss), (s_, outs.theta_end, outs.energy)
+
+        return jax.jit(lambda c0: jax.lax.scan(body, c0, None, length=12))((c.s, c.t, c.sensing))
+
+    _, base = run("velocity_noise")
+    (_, _, ss), obs = run("observer")
+    for a, b in zip(base, obs):
+        np.testing.assert_array_equal(a, b)
+    assert ss.correction[0] > 0 > ss.correction[1]        # the observer did run
 
 
 # ---------------------------------------------------------------- the task error
@@ -193,6 +216,7 @@ N_LEARN = 1100      # 55 tied strides, then ~1045 on split belts
 N_REALIGN = 700     # 55 tied, ~645 split: the corrections' time constant is 200 strides
 
 
+@pytest.mark.slow
 def test_symmetry_only_reaches_symmetry_unlike_energy():
     runs = pair("classic-split-belt", "symmetry-only", N_LEARN)
     sym, energy = runs["symmetry-only"], runs["classic-split-belt"]
@@ -208,6 +232,7 @@ def energy_windows(m, end, width=50):
                                                                               width)])
 
 
+@pytest.mark.slow
 def test_task_error_a_positive_asymmetry_with_non_monotonic_energy():
     m = pair("task-error-a", "task-error-b", N_LEARN)["task-error-a"]
     assert window(m, "step_length_asymmetry", 0, 10) < -0.12
@@ -217,6 +242,7 @@ def test_task_error_a_positive_asymmetry_with_non_monotonic_energy():
     assert e[-1] > e.min() + 0.005                                      # ... then rises again
 
 
+@pytest.mark.slow
 def test_task_error_b_reaches_symmetry_with_falling_energy():
     # The paper's other weighting stops at substantially negative asymmetry; this one
     # (step length and step time) does not: it reaches symmetry (docs/beyond/rival-theories.md).
@@ -228,6 +254,7 @@ def test_task_error_b_reaches_symmetry_with_falling_energy():
     assert e[-1] < e.min() + 0.002                                      # ... and does not rise again
 
 
+@pytest.mark.slow
 def test_proprioceptive_realignment():
     runs = pair("proprioceptive-realignment-50", "proprioceptive-realignment-100", N_REALIGN)
     end = {}

@@ -18,6 +18,8 @@ from . import constants as C
 from . import spec as sp
 from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO, PeriodicExoskeleton
 from .explicit import ExplicitFeedback
+from .observer import ObserverParams
+from .task_error import TaskErrorParams
 from .spec import Spec
 from .swing import Body
 
@@ -46,6 +48,8 @@ class Params(NamedTuple):
     exo_periodic: PeriodicExoskeleton = PeriodicExoskeleton()
     body: Body = Body()
     explicit: ExplicitFeedback = ExplicitFeedback()
+    observer: ObserverParams = ObserverParams()
+    task_error: TaskErrorParams = TaskErrorParams()
 
 
 def specs(params: Params | None = None) -> dict:

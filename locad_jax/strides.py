@@ -177,7 +177,9 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         carry.swing)
     ex_state = explicit.update(carry.explicit, outs.theta_end) if config.explicit_feedback else ()
     # 7. Cost, as sensed.
-    obj_state, J_true = objective.REGISTRY[config.objective].cost(carry.objective, outs, params)
+    obj = objective.REGISTRY[config.objective]
+    sensed = (objective.Sensed(outs.state_next, sense_state),) if obj.sensed else ()
+    obj_state, J_true = obj.cost(carry.objective, outs, params, *sensed)
     J = objective.sensed(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
@@ -212,6 +214,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         step_energy=outs.energy, work_pushoff=outs.work_pushoff,
         work_heelstrike=outs.work_heelstrike, foot_mass=swing.foot_masses(params.body, carry.t),
         explicit_correction=ex_corr, explicit_on=ex_on.astype(p_try.dtype),
+        **sensing.REGISTRY[config.sensing].records(sense_state),
     )
     for d in config.device_list:
         if d.records is not None:

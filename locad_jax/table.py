@@ -78,6 +78,16 @@ COLUMNS = {
                       "landing on belt 2) as a fraction of the stride period, for the impulse "
                       "within half a stride of it, in [-0.5, 0.5); NaN where there is no "
                       "impulse"),
+    "proprio_correction_1": ("non-dim (sqrt(g L)), belt speed magnitude", "observer "
+                             "experiments: leg 1's proprioceptive correction dv_1 after the "
+                             "stride (eqs. 10-11), belt 1's sensed speed magnitude minus the "
+                             "common estimate: positive on the faster belt; the controller "
+                             "sees omega - recalibration * dv_1"),
+    "proprio_correction_2": ("non-dim (sqrt(g L)), belt speed magnitude", "as "
+                             "proprio_correction_1, for leg 2 (belt 2)"),
+    "common_speed_estimate": ("non-dim (sqrt(g L)), belt speed magnitude", "observer "
+                              "experiments: the common belt-speed estimate v_common of eq. 11 "
+                              "after the stride (positive: the treadmill's speed magnitude)"),
     "phase": ("-", "protocol phase at the stride's start (from the protocol's timing), 'ramp' "
                    "between phases, 'fallen' once the walker has fallen"),
 }
@@ -88,6 +98,9 @@ EXTRA_COLUMNS = {
     "foot_mass": lambda m: {"foot_mass_1": m[..., 0], "foot_mass_2": m[..., 1]},
     "explicit_correction": lambda a: {"explicit_correction": a[..., 0]},
     "impulse_phase": lambda a: {"impulse_phase": a},
+    "proprio_correction": lambda a: {"proprio_correction_1": a[..., 0],
+                                     "proprio_correction_2": a[..., 1]},
+    "common_speed": lambda a: {"common_speed_estimate": a},
 }
 
 #: Description of a sweep's grid-parameter columns.

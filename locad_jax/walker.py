@@ -50,6 +50,7 @@ class StepOut(NamedTuple):
     work_heelstrike: jnp.ndarray
     swing_cost: jnp.ndarray      # C1 + C3
     fallen: jnp.ndarray          # bool
+    state_next: jnp.ndarray      # (5,) mid-stance state the step reaches
 
 
 def swing_cost(T, v_start, v_end, foot_mass=C.FOOT_MASS):
@@ -119,6 +120,6 @@ def step(state, controls: Controls, t0, step_odd: bool, env: Environment, nomina
         theta_end=theta_e, push_off=P, end_omega=omega_e, end_y=y_e,
         t_end_of_stance=tE, t_midstance=tM, first_half_time=T1, second_half_time=T2,
         step_time=T1 + T2, energy=E, work_pushoff=W_po, work_heelstrike=W_hs,
-        swing_cost=C1 + C3, fallen=h1.fallen | h2.fallen,
+        swing_cost=C1 + C3, fallen=h1.fallen | h2.fallen, state_next=new_state,
     )
     return new_state, out

@@ -318,41 +318,30 @@ _ALL += [_periodic(tag, period, learn) for learn in (True, False)
          for tag, period in (("faster", 3.53), ("slower", 3.83))]
 
 
-#: Rival theories of split-belt adaptation (paper Figs. 8-9, docs/beyond/rival-theories.md):
-#: each is static ``config`` and parameter ``settings`` on top of a protocol.
-RIVAL_THEORIES = {
-    "symmetry-only": ({}, {"lambda_energy": 0.0, "nominal_energy": 0.0}),
-    "task-error-a": ({"objective": "task_error", "sensing": "observer"},
-                     {"nominal_energy": 0.0, "task_error.weight_speed": 1.0,
-                      "task_error.weight_length": 0.0, "task_error.weight_time": 0.0}),
-    "task-error-b": ({"objective": "task_error", "sensing": "observer"},
-                     {"nominal_energy": 0.0, "task_error.weight_speed": 0.0,
-                      "task_error.weight_length": 1.0, "task_error.weight_time": 1.0}),
-    **{f"proprioceptive-realignment-{pc}": (
-        {"sensing": "observer"},
-        {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate": 0.0,
-         "observer.recalibration": pc / 100}) for pc in (50, 100)},
-}
-_RIVAL_RECORDS = ("proprio_correction", "common_speed")
+# Rival theories of split-belt adaptation (paper Figs. 8-9, docs/beyond/rival-theories.md):
+# the classic protocol under a theory of locad_jax.theories (config and settings changes).
+from . import theories as _th  # noqa: E402
+
+
+def _rival(name, figure, description, theory):
+    th = _th.get(theory)
+    return Experiment(name, "", figure, description, _C, 3950, dict(th.settings),
+                      config=dict(th.config), records=th.records)
+
+
 _ALL += [
-    Experiment("symmetry-only", "", "Fig. 8a",
-               "classic split belt, step-length symmetry alone (the release's pure-symmetry "
-               "settings)", _C, 3950, RIVAL_THEORIES["symmetry-only"][1]),
+    _rival("symmetry-only", "Fig. 8a", "classic split belt, step-length symmetry alone (the "
+           "release's pure-symmetry settings)", "symmetry"),
 ] + [
-    Experiment(f"task-error-{w}", "", "Fig. 8b-c",
-               f"classic split belt, kinematic task error alone ({what}) at the eq. 11 "
-               "common-speed estimate (chosen: a_common 0.1/step, relative errors x10)",
-               _C, 3950, RIVAL_THEORIES[f"task-error-{w}"][1],
-               config=RIVAL_THEORIES[f"task-error-{w}"][0], records=("common_speed",))
+    _rival(f"task-error-{w}", "Fig. 8b-c", f"classic split belt, kinematic task error alone "
+           f"({what}) at the eq. 11 common-speed estimate (chosen: a_common 0.1/step, relative "
+           "errors x10)", f"task-error-{w}")
     for w, what in [("a", "weighting a: mid-stance speed"),
                     ("b", "weighting b: step length and step time")]
 ] + [
-    Experiment(f"proprioceptive-realignment-{pc}", "", "Fig. 9",
-               f"classic split belt, learner off, {pc}% proprioceptive recalibration "
-               "(eqs. 10-11; chosen: a_common 0.1/step, a_dv 0.005/stride)", _C, 3950,
-               RIVAL_THEORIES[f"proprioceptive-realignment-{pc}"][1],
-               config=RIVAL_THEORIES[f"proprioceptive-realignment-{pc}"][0],
-               records=_RIVAL_RECORDS)
+    _rival(f"proprioceptive-realignment-{pc}", "Fig. 9", f"classic split belt, learner off, "
+           f"{pc}% proprioceptive recalibration (eqs. 10-11; chosen: a_common 0.1/step, a_dv "
+           "0.005/stride)", f"proprioceptive-realignment-{pc}")
     for pc in (50, 100)
 ]
 

@@ -15,11 +15,17 @@ from typing import NamedTuple
 
 
 class Theory(NamedTuple):
-    """A theory: a one-line description, Config changes and parameter changes."""
+    """A theory: a one-line description, Config changes, parameter changes and the
+    extra per-stride records its columns need (``Experiment.records``)."""
 
     description: str
     config: dict = {}
     settings: dict = {}
+    records: tuple = ()
+
+
+_TASK_ERROR = {"objective": "task_error", "sensing": "observer"}
+_NO_LEARNING = {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate": 0.0}
 
 
 #: The registered theories by name (``locad compare --theories``).
@@ -35,6 +41,20 @@ THEORIES = {
     "symmetry": Theory(
         "step-length symmetry alone (Fig. 8a: lambda_energy=0, nominal_energy=0)",
         {"objective": "energy_symmetry"}, {"lambda_energy": 0.0, "nominal_energy": 0.0}),
+    "task-error-a": Theory(
+        "kinematic task error alone, weighting a: mid-stance speed, at the eq. 11 common-speed "
+        "estimate (Fig. 8b-c; docs/beyond/rival-theories.md)", _TASK_ERROR,
+        {"nominal_energy": 0.0, "task_error.weight_speed": 1.0, "task_error.weight_length": 0.0,
+         "task_error.weight_time": 0.0}, ("common_speed",)),
+    "task-error-b": Theory(
+        "kinematic task error alone, weighting b: step length and step time (Fig. 8b-c)",
+        _TASK_ERROR,
+        {"nominal_energy": 0.0, "task_error.weight_speed": 0.0, "task_error.weight_length": 1.0,
+         "task_error.weight_time": 1.0}, ("common_speed",)),
+    **{f"proprioceptive-realignment-{pc}": Theory(
+        f"learner off, {pc}% proprioceptive recalibration by the eqs. 10-11 observer (Fig. 9)",
+        {"sensing": "observer"}, {**_NO_LEARNING, "observer.recalibration": pc / 100},
+        ("proprio_correction", "common_speed")) for pc in (50, 100)},
 }
 
 
@@ -50,4 +70,5 @@ def apply(exp, name: str):
     the theory's (the theory's win where both set a field), named ``EXP@THEORY``."""
     th = get(name)
     return exp._replace(name=f"{exp.name}@{name}", config={**exp.config, **th.config},
-                        settings={**exp.settings, **th.settings})
+                        settings={**exp.settings, **th.settings},
+                        records=tuple(dict.fromkeys(exp.records + th.records)))

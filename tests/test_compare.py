@@ -7,6 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from locad_jax.params import flat_params
+
 from locad_jax import cli, compare, experiments as ex, protocols as pr, theories as th
 
 SHORT = """
@@ -46,9 +48,10 @@ def test_theories_are_config_and_settings_over_any_experiment():
         a = th.apply(e, name)
         assert a.name == f"{e.name}@{name}"
         assert a.config == {**e.config, **t.config}
-        p = a.params()
+        p = flat_params(a.params())
         for k, v in t.settings.items():
-            assert float(np.asarray(getattr(p, k))) == v
+            assert float(np.asarray(p[k])) == v
+        assert set(t.records) <= set(a.records)
     with pytest.raises(ValueError, match="unknown theory 'nope'; known: energy"):
         th.apply(e, "nope")
     assert {"energy", "energy-plus-symmetry", "symmetry"} <= set(th.THEORIES)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from locad_jax import experiments as ex
-from locad_jax import observer, protocols as pr, runner, task_error as te
+from locad_jax import observer, protocols as pr, runner, task_error as te, theories
 from locad_jax.config import Config
 from locad_jax.params import Params, replace_params, validate_params
 from locad_jax.simulation import participant_keys, simulate
@@ -47,7 +47,8 @@ def test_rival_experiments_are_theories_on_the_classic_protocol():
     classic = ex.get("classic-split-belt")
     for name in RIVALS:
         e = ex.get(name)
-        config, settings = ex.RIVAL_THEORIES[name]
+        th = theories.get({"symmetry-only": "symmetry"}.get(name, name))
+        config, settings = th.config, th.settings
         assert e.protocol == classic.protocol and e.n_strides == classic.n_strides
         assert e.config == config and e.settings == settings
         Config(**config)

@@ -295,7 +295,7 @@ _ALL += [
 # initial phases uniform over the cycle, phase gain (0.5 rad, 0) per period of phase deviation.
 _PERIODIC_ON = 30.0 / _C_time_unit()   # 30 s (non-dimensional)
 _PERIODIC = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline"),
-                         pr.Phase(600, -0.35, -0.35, "impulses")], ramp_s=3.0)
+                         pr.Phase(600, -0.35, -0.35, "adaptation")], ramp_s=3.0)
 _NO_LEARNING = {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate": 0.0}
 
 

@@ -12,7 +12,7 @@ import numpy as np, time, sys, json
 from locad_jax import protocols as pr, runner
 from locad_jax.experiments import Experiment
 N = 400; P = 16; T0 = 3.68
-prot = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline", None), pr.Phase(1000, -0.35, -0.35, "impulses", None)], 3.0)
+prot = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline", None), pr.Phase(1000, -0.35, -0.35, "adaptation", None)], 3.0)
 def case(mag, off, gain, lr):
     s = {'exo_periodic.magnitude': mag, 'exo_periodic.period': round(T0*(1+off), 4), 'exo_periodic.phase_gain': [gain, 0.0],
          'exo_periodic.start_time': 30/0.3112}

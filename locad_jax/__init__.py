@@ -28,6 +28,7 @@ _PUBLIC = {
     "Config": "config", "RECORD_FIELDS": "config", "resolve": "config",
     "Controls": "controller",
     "DelayedExoskeleton": "devices", "Exoskeleton": "devices", "NO_EXO": "devices",
+    "FrequencyExoskeleton": "devices",
     "Noise": "noise",
     "Params": "params", "flat_params": "params", "replace_params": "params", "specs": "params",
     "BeltSchedule": "schedule", "make_schedule": "schedule", "pad_schedule": "schedule",

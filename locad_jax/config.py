@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from . import devices as dev
-from . import objective, schedule as sch, sensing
+from . import objective, pacing, schedule as sch, sensing
 
 RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
@@ -49,6 +49,8 @@ class Config:
         belt (the release uses the push-off belt).
       objective: name in :data:`locad_jax.objective.REGISTRY`.
       sensing: name in :data:`locad_jax.sensing.REGISTRY`.
+      pacing: name in :data:`locad_jax.pacing.REGISTRY` of an external cue the
+        walker tracks ("none": no pacing; "metronome": Fig. 4e's broad experience).
       devices: names in :data:`locad_jax.devices.REGISTRY` that act, or
         None: the ones whose parameters are active (derived by :func:`resolve`).
       segments: time segments per half step (1 + events it can hold), or
@@ -68,6 +70,7 @@ class Config:
     physical_second_half: bool = False
     objective: str = "energy_symmetry"
     sensing: str = "velocity_noise"
+    pacing: str = "none"
     devices: tuple | None = None
     segments: int | None = None
     nodes: int = 12
@@ -89,6 +92,8 @@ class Config:
             bad("objective", f"must be one of {tuple(objective.REGISTRY)}")
         if self.sensing not in sensing.REGISTRY:
             bad("sensing", f"must be one of {tuple(sensing.REGISTRY)}")
+        if self.pacing not in pacing.REGISTRY:
+            bad("pacing", f"must be one of {tuple(pacing.REGISTRY)}")
         if self.devices is not None:
             object.__setattr__(self, "devices", tuple(self.devices))
             unknown = [d for d in self.devices if d not in dev.REGISTRY]

@@ -20,6 +20,7 @@ except ModuleNotFoundError:   # Python < 3.11
     import tomli as tomllib
 
 from . import protocols as pr
+from .constants import time_unit as _time_unit
 
 
 class Experiment(NamedTuple):
@@ -231,6 +232,53 @@ _ALL = [
        "abrupt split, gradual washout, re-adaptation", pr.ROEMMICH_GRADUAL_WASHOUT, 1550),
     _e("roemmich-short-abrupt", "suppfigure5RoemmichShortAbrupt", "Supp. Fig. 5",
        "short abrupt split, washout, re-adaptation", pr.ROEMMICH_SHORT_ABRUPT, 1100),
+]
+
+# --- Step-frequency-dependent exoskeleton: broad experience (Fig. 4e) and delay (Supp. Fig. 7)
+# Numbers the paper leaves unstated (docs/beyond/exo.md): tied belts at 0.40 (off the memory's
+# anchor 0.35, so the belt-speed context can hold a controller), assistance 0.1 M g L peaked at
+# step frequency 0.65 (natural 0.589 at this speed) with width 0.05, from 60 s on.
+_TU = _time_unit()   # seconds per time unit at the protocols' leg length 0.95 m
+_FV = -0.40
+_FEXO = {"exo_freq.magnitude": 0.1, "exo_freq.target_frequency": 0.65, "exo_freq.width": 0.05,
+         "exo_freq.speed": 0.40, "exo_freq.start_time": 60.0 / _TU}
+_METRO_PROTOCOL = pr.Protocol([
+    pr.Phase(60, _FV, _FV, "baseline"), pr.Phase(600, _FV, _FV, "adaptation"),
+    pr.Phase(600, _FV, _FV, "broad-experience"), pr.Phase(600, _FV, _FV, "re-exposure")],
+    ramp_s=3.0)
+_METRO = {**_FEXO, "metronome.gain": 0.05, "metronome.start_time": 660.0 / _TU,
+          "metronome.end_time": 1260.0 / _TU, "metronome.center_frequency": 0.589,
+          "metronome.depth": 0.1, "metronome.cycles": 2.0}
+#: Sensory noise of Fig. 4e's non-learners (additive noise on the sensed cost, cost units).
+EXO_HIGH_NOISE = 0.01
+_DELAY_PROTOCOL = pr.Protocol([pr.Phase(60, _FV, _FV, "baseline"),
+                               pr.Phase(1500, _FV, _FV, "adaptation")], ramp_s=3.0)
+_QUIET = {"energy_noise_mult": 0.0, "energy_noise_add": 0.0, "velocity_noise": 0.0}
+
+_ALL += [
+    Experiment("exo-metronome", "", "Fig. 4e",
+               "step-frequency-dependent exoskeleton from 60 s with high sensory noise "
+               f"(energy_noise_add {EXO_HIGH_NOISE:g}); 600 s metronome sweep 0.53-0.65 "
+               "steps/time unit (broad experience), then exo alone again",
+               _METRO_PROTOCOL, 1750, {**_METRO, "energy_noise_add": EXO_HIGH_NOISE},
+               config={"pacing": "metronome"}),
+    Experiment("exo-metronome-down-first", "", "Fig. 4e",
+               "exo-metronome with the sweep reversed (down first: it ends coming from the "
+               "high, lower-cost frequencies)",
+               _METRO_PROTOCOL, 1750, {**_METRO, "energy_noise_add": EXO_HIGH_NOISE,
+                                       "metronome.depth": -0.1}, config={"pacing": "metronome"}),
+    Experiment("exo-metronome-low-noise", "", "Fig. 4e",
+               "exo-metronome with the release's low sensory noise: spontaneous adaptation",
+               _METRO_PROTOCOL, 1750, _METRO, config={"pacing": "metronome"}),
+    Experiment("exo-delay-none", "", "Supp. Fig. 7",
+               "step-frequency-dependent exoskeleton from 60 s, no delay, no sensory noise",
+               _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET}),
+    Experiment("exo-delay", "", "Supp. Fig. 7",
+               "as exo-delay-none, assistance set by the previous step's frequency (delay 1 step)",
+               _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET, "exo_freq.delay": 1.0}),
+    Experiment("exo-delay-stride", "", "Supp. Fig. 7",
+               "as exo-delay-none, assistance set by the frequency two steps back (delay 2 steps)",
+               _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET, "exo_freq.delay": 2.0}),
 ]
 
 REGISTRY = {e.name: e for e in _ALL}

@@ -16,7 +16,8 @@ import numpy as np
 
 from . import constants as C
 from . import spec as sp
-from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO
+from .devices import DelayedExoskeleton, Exoskeleton, FrequencyExoskeleton, NO_EXO
+from .pacing import Metronome
 from .spec import Spec
 
 _RATE = "per stride"
@@ -41,6 +42,8 @@ class Params(NamedTuple):
     prediction_error_threshold: Annotated[float, Spec("|residual| of the cost model above which the gradient is zeroed (Config.prediction_error_gate)", "cost units", lo=0.0, finite=False)] = math.inf
     exo: Exoskeleton = NO_EXO
     exo_delayed: DelayedExoskeleton = DelayedExoskeleton()
+    exo_freq: FrequencyExoskeleton = FrequencyExoskeleton()
+    metronome: Metronome = Metronome()
 
 
 def specs(params: Params | None = None) -> dict:

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from . import constants as C
-from . import controller, learner, memory, objective, schedule as sch, sensing, walker
+from . import controller, learner, memory, objective, pacing, schedule as sch, sensing, walker
 from .config import Config
 from .learner import LearnerState
 from .memory import MemoryState
@@ -46,6 +46,7 @@ class Carry(NamedTuple):
       last_J: () sensed cost of the last stride (inf before the first).
       prev_t2: () second-half time of the last step (NaN at the start).
       fallen: () bool; fall_stride: () int32, 0-based stride of the fall or -1.
+      pacing: state of the pacing component (``()`` without one).
     """
 
     i: jnp.ndarray
@@ -61,6 +62,7 @@ class Carry(NamedTuple):
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
     fall_stride: jnp.ndarray
+    pacing: tuple = ()
 
 
 def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, params=None,
@@ -81,6 +83,7 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, param
         devices=tuple(d.init(getattr(params, d.field), p0) for d in config.device_list),
         last_J=jnp.asarray(jnp.inf, jnp.float64), prev_t2=jnp.asarray(jnp.nan, jnp.float64),
         fallen=jnp.asarray(False), fall_stride=jnp.asarray(-1, jnp.int32),
+        pacing=() if config.pacing == "none" else pacing.REGISTRY[config.pacing].init(params),
     )
 
 
@@ -136,6 +139,9 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                     carry.last_J if config.energy_gate else None)
     # 5. New controller and the one tried.
     p_good = carry.p_good + mu.dm + dg
+    pace = None if config.pacing == "none" else pacing.REGISTRY[config.pacing]
+    if pace is not None:   # an external cue the walker tracks (e.g. a metronome)
+        p_good = p_good + pace.command(carry.pacing, carry.t, p_good, params)
     p_try = p_good + xi
     # 6. Walk one stride.
     s_next, outs, sense_state, dev_states = walk_components(
@@ -158,6 +164,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
         i=i + 1, t=t_end, s=s_next, p_good=p_good, learner=learn, memory=mem,
         sensing=sense_state, objective=obj_state, devices=dev_states, last_J=J,
         prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride,
+        pacing=carry.pacing if pace is None else pace.update(carry.pacing, outs, params),
     )
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
     new = new._replace(i=i + 1, learner=new.learner._replace(window=learn.window), fallen=stop,

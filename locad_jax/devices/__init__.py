@@ -5,12 +5,13 @@ Adding a device: a module defining its parameter group (a NamedTuple with
 in :data:`REGISTRY`, and one field in :class:`locad_jax.params.Params`.
 """
 
-from . import delayed, exoskeleton
+from . import delayed, exoskeleton, frequency
 from .base import Device
 from .delayed import DelayedExoskeleton
 from .exoskeleton import NO_EXO, Exoskeleton, Triangle
+from .frequency import FrequencyExoskeleton
 
 #: Registered devices, in the order they act (name -> Device).
-REGISTRY = {d.name: d for d in (exoskeleton.DEVICE, delayed.DEVICE)}
+REGISTRY = {d.name: d for d in (exoskeleton.DEVICE, delayed.DEVICE, frequency.DEVICE)}
 
-__all__ = ["REGISTRY", "DelayedExoskeleton", "Device", "Exoskeleton", "NO_EXO", "Triangle"]
+__all__ = ["REGISTRY", "DelayedExoskeleton", "Device", "Exoskeleton", "FrequencyExoskeleton", "NO_EXO", "Triangle"]

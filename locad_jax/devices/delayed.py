@@ -9,6 +9,13 @@ start angle and half-width scaled by ``theta_e[k] / theta_e[k-1]``; when the
 step length does not change it equals the undelayed device. Its state is
 the previous step's end-of-stance angle (rad), starting at the default
 controller's.
+
+The delay's size ``delay`` (in steps, in [0, 1]) interpolates the phase
+reference between the current and the previous step,
+``theta_ref = delay theta_e[k-1] + (1 - delay) theta_e[k]``, and scales the
+triangle by ``theta_e[k] / theta_ref``: 1 (the default) is the one-step delay
+above, bitwise; 0 is the undelayed exoskeleton (scale exactly 1). Delays of
+more than one step would need more than one remembered step in the state.
 """
 
 from typing import Annotated, NamedTuple
@@ -29,12 +36,14 @@ class DelayedExoskeleton(NamedTuple):
     half_width: Annotated[float, Spec("half-width w of the torque triangle", "rad", lo=1e-9)] = 0.1
     start_angle: Annotated[float, Spec("leg angle q where the torque starts to rise", "rad")] = 0.1
     start_time: Annotated[float, Spec("time t_on from which the torque acts", "time unit sqrt(L/g) (0.311 s)")] = 0.0
+    delay: Annotated[float, Spec("size of the delay: weight of the previous step in the phase reference (1: one step, 0: none)", "steps", 0.0, 1.0)] = 1.0
 
 
 def stance(dev: DelayedExoskeleton, prev_theta_end, theta_end) -> Triangle:
     """Torque triangle of a step with end angle ``theta_end`` after one with ``prev_theta_end``."""
-    ok = (prev_theta_end > 0) & (theta_end > 0)
-    s = jnp.where(ok, safe.divide(theta_end, prev_theta_end), 1.0)
+    ref = dev.delay * prev_theta_end + (1.0 - dev.delay) * theta_end
+    ok = (ref > 0) & (theta_end > 0)
+    s = jnp.where(ok, safe.divide(theta_end, ref), 1.0)
     return Triangle(dev.magnitude, dev.half_width * s, dev.start_angle * s, dev.start_time)
 
 

@@ -2,7 +2,7 @@
 and device delay (Supp. Fig. 7). Summaries, sweeps and the figures of docs/beyond/exo.md.
 
 ``python -m locad_jax.analysis.exo figures OUTDIR`` writes ``exo-metronome.png`` and
-``exo-delay.png``; ``python -m locad_jax.analysis.exo sweep`` prints the sweeps.
+``exo-delay.png`` and prints their numbers (``delay OUTDIR``: the delay figure only).
 """
 
 import sys
@@ -125,7 +125,7 @@ def figure_delay(runs, path):
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     styles = ["-", "--", ":", "-."]
-    shown = [d for d in sorted(runs) if d in (0.0, 1.0, 2.0, 4.0)]
+    shown = [d for d in sorted(runs) if d in (0.0, 1.0, 2.0, 3.0)]
     for k, d in enumerate(shown):
         for ax, col in zip(axes[:2], ("step_frequency", "energy_rate")):
             _median(ax, runs[d], col, ls=styles[k % 4], label=f"delay {d:g} steps")
@@ -149,14 +149,15 @@ def figure_delay(runs, path):
 
 def main(argv):
     cmd = argv[0] if argv else "figures"
+    out = argv[1] if len(argv) > 1 else "docs/beyond"
     if cmd == "figures":
-        out = argv[1] if len(argv) > 1 else "docs/beyond"
         runs = {"high noise, sweep up first": table("exo-metronome"),
                 "high noise, sweep down first": table("exo-metronome-down-first"),
                 "low noise": table("exo-metronome-low-noise")}
         for name, df in runs.items():
             print(name, metronome_numbers(df), flush=True)
         figure_metronome(runs, f"{out}/exo-metronome.png")
+    if cmd in ("figures", "delay"):
         runs = {d: table("exo-delay-none", **{"exo_freq.delay": d})
                 for d in (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)}
         for d, df in runs.items():

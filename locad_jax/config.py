@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from . import devices as dev
-from . import explicit, memory, objective, schedule as sch, sensing
+from . import explicit, memory, objective, pacing, schedule as sch, sensing
 
 RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
@@ -52,6 +52,8 @@ class Config:
       sensing: name in :data:`locad_jax.sensing.REGISTRY`.
       context: the memory's context, a name in :data:`locad_jax.memory.CONTEXTS`
         ("belt_speeds": the release; "foot_mass": the added foot masses).
+      pacing: name in :data:`locad_jax.pacing.REGISTRY` of an external cue the
+        walker tracks ("none": no pacing; "metronome": Fig. 4e's broad experience).
       devices: names in :data:`locad_jax.devices.REGISTRY` that act, or
         None: the ones whose parameters are active (derived by :func:`resolve`).
       explicit_feedback: whether the explicit-feedback module
@@ -76,6 +78,7 @@ class Config:
     objective: str = "energy_symmetry"
     sensing: str = "velocity_noise"
     context: str = "belt_speeds"
+    pacing: str = "none"
     devices: tuple | None = None
     explicit_feedback: bool | None = None
     segments: int | None = None
@@ -103,6 +106,8 @@ class Config:
         need = objective.REGISTRY[self.objective].sensing
         if need is not None and self.sensing != need:
             bad("sensing", f"objective {self.objective!r} needs sensing {need!r}")
+        if self.pacing not in pacing.REGISTRY:
+            bad("pacing", f"must be one of {tuple(pacing.REGISTRY)}")
         if self.devices is not None:
             object.__setattr__(self, "devices", tuple(self.devices))
             unknown = [d for d in self.devices if d not in dev.REGISTRY]

@@ -16,9 +16,11 @@ import numpy as np
 
 from . import constants as C
 from . import spec as sp
-from .devices import DelayedExoskeleton, Exoskeleton, NO_EXO, PeriodicExoskeleton
+from .devices import (DelayedExoskeleton, Exoskeleton, FrequencyExoskeleton, NO_EXO,
+                      PeriodicExoskeleton)
 from .explicit import ExplicitFeedback
 from .observer import ObserverParams
+from .pacing import Metronome
 from .task_error import TaskErrorParams
 from .spec import Spec
 from .swing import Body
@@ -50,6 +52,8 @@ class Params(NamedTuple):
     explicit: ExplicitFeedback = ExplicitFeedback()
     observer: ObserverParams = ObserverParams()
     task_error: TaskErrorParams = TaskErrorParams()
+    exo_freq: FrequencyExoskeleton = FrequencyExoskeleton()
+    metronome: Metronome = Metronome()
 
 
 def specs(params: Params | None = None) -> dict:

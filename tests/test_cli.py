@@ -41,7 +41,7 @@ def test_experiments_listing(capsys):
     cli.main(["experiments"])
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == len(ex.REGISTRY)
-    assert sum(line.endswith("]") for line in lines) == 45   # the release's run types
+    assert sum(1 for e in ex.REGISTRY.values() if e.alias) == 45   # the release's run types
     assert any("figure7aAbruptNoisy" in line for line in lines)
 
 

@@ -161,15 +161,20 @@ def test_component_states_in_the_carry():
 
 # --- the layer rule and the docstring example ----------------------------------
 
-MODEL = ("config", "constants", "controller", "halfstep", "learner", "memory", "noise",
-         "objective", "params", "safe", "schedule", "sensing", "simulation", "spec", "strides",
-         "walker", "devices/__init__", "devices/base", "devices/exoskeleton", "devices/delayed")
 WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
-            "protocols", "reference", "bench", "measures", "pandas", "matplotlib", "tqdm"}
+            "protocols", "reference", "bench", "measures", "theories", "compare", "pandas",
+            "matplotlib", "tqdm"}
+_ROOT = os.path.dirname(lj.__file__)
+#: Every module of the package that is not a workflow module (new ones included).
+MODEL = sorted(os.path.relpath(os.path.join(d, f), _ROOT)[:-3]
+               for d, _, files in os.walk(_ROOT) for f in files
+               if f.endswith(".py") and f[:-3] not in WORKFLOW | {"__init__"}
+               or (f == "__init__.py" and d != _ROOT))
 
 
 def test_model_layer_imports_no_workflow_module():
-    root = os.path.join(os.path.dirname(lj.__file__))
+    root = _ROOT
+    assert {"strides", "swing", "observer", "pacing", "devices/periodic"} <= set(MODEL)
     for mod in MODEL:
         tree = ast.parse(open(os.path.join(root, mod + ".py")).read())
         for node in ast.walk(tree):

@@ -108,7 +108,7 @@ def tied_kinematics(speeds=TIED_SPEEDS, n_strides: int = 150):
     from . import schedule as sch
     from .config import Config, resolve
     from .params import Params, as_arrays
-    from .strides import _walk, init_carry
+    from .strides import init_carry, walk_components
 
     params = as_arrays(Params())
     p = jnp.asarray(C.DEFAULT_P, jnp.float64)
@@ -123,8 +123,8 @@ def tied_kinematics(speeds=TIED_SPEEDS, n_strides: int = 150):
 
         def body(c, _):
             s, t, ss = c
-            s, outs, ss, _, mids = _walk(s, p, t, params, jnp.zeros(2), schedule, cfg, ss, ())
-            return (s, outs.t_midstance[1], ss), features(outs, mids)
+            s, outs, ss, _ = walk_components(s, p, t, params, jnp.zeros(2), schedule, cfg, ss, ())
+            return (s, outs.t_midstance[1], ss), features(outs, outs.state_next)
 
         _, f = jax.lax.scan(body, (c0.s, c0.t, c0.sensing), None, length=n_strides)
         return f[-1].mean(axis=0)

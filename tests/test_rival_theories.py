@@ -129,7 +129,7 @@ def test_observer_without_recalibration_walks_as_the_release():
 
         def body(carry, _):
             s_, t, ss = carry
-            s_, outs, ss, _, _ = strides._walk(s_, p, t, params, z, schedule, cfg, ss, ())
+            s_, outs, ss, _ = strides.walk_components(s_, p, t, params, z, schedule, cfg, ss, ())
             return (s_, outs.t_midstance[1], ss), (s_, outs.theta_end, outs.energy)
 
         return jax.jit(lambda c0: jax.lax.scan(body, c0, None, length=12))((c.s, c.t, c.sensing))
@@ -183,7 +183,8 @@ def pair(first, second, n_strides):
     as one block of 2P rows (the same P participant keys for both: common random numbers)
     on the short protocol; ``{name: DataFrame indexed by stride}``."""
     exps = [ex.get(n)._replace(protocol=SHORT) for n in (first, second)]
-    assert exps[0].config == exps[1].config and exps[0].records == exps[1].records
+    assert Config(**exps[0].config) == Config(**exps[1].config)
+    assert exps[0].records == exps[1].records
     keys = participant_keys(0, P)
     pops = [e.population(keys) for e in exps]
     params = jax.tree_util.tree_map(

@@ -152,6 +152,19 @@ def _read_run(path) -> dict:
     return rec
 
 
+def _population_args(args, exp):
+    """``(participants, seed, strides)`` of ``--participants``, ``--seed``, ``--strides``,
+    with the defaults (16, 0, the experiment's strides)."""
+    return (DEFAULT_PARTICIPANTS if args.participants is None else args.participants,
+            0 if args.seed is None else args.seed,
+            exp.n_strides if args.strides is None else args.strides)
+
+
+def _default_out(name: str) -> str:
+    """``runs/NAME-<timestamp>``."""
+    return os.path.join("runs", f"{name}-" + datetime.datetime.now().strftime("%Y%m%d-%H%M%S"))
+
+
 def cmd_run(args):
     if args.from_run:
         given = [f for f, v in (("EXPERIMENT", args.experiment), ("--set", args.set),
@@ -179,11 +192,8 @@ def cmd_run(args):
 
         exp = find(args.experiment)
         overrides = parse_sets(args.set)
-        participants = DEFAULT_PARTICIPANTS if args.participants is None else args.participants
-        seed = 0 if args.seed is None else args.seed
-        n_strides = exp.n_strides if args.strides is None else args.strides
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = args.out or os.path.join("runs", f"{exp.name}-{stamp}")
+        participants, seed, n_strides = _population_args(args, exp)
+    out = args.out or _default_out(exp.name)
     check_out(out)
     compile_cache(args)
     import jax
@@ -218,8 +228,7 @@ def cmd_run(args):
 
 
 def cmd_report(args):
-    out = args.out or os.path.join("runs", "report-" + datetime.datetime.now().strftime(
-        "%Y%m%d-%H%M%S"))
+    out = args.out or _default_out("report")
     if args.participants < 3:
         raise ValueError(f"--participants={args.participants}: a t-test needs at least 3 per group")
     check_out(out)
@@ -267,11 +276,8 @@ def cmd_compare(args):
 
     names = parse_theories(args.theories)
     exp = find(args.experiment)
-    participants = DEFAULT_PARTICIPANTS if args.participants is None else args.participants
-    seed = 0 if args.seed is None else args.seed
-    n_strides = exp.n_strides if args.strides is None else args.strides
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = args.out or os.path.join("runs", f"compare-{exp.name}-{stamp}")
+    participants, seed, n_strides = _population_args(args, exp)
+    out = args.out or _default_out(f"compare-{exp.name}")
     check_out(out)
     compile_cache(args)
     from . import compare

@@ -174,7 +174,8 @@ MODEL = sorted(os.path.relpath(os.path.join(d, f), _ROOT)[:-3]
 
 def test_model_layer_imports_no_workflow_module():
     root = _ROOT
-    assert {"strides", "swing", "observer", "pacing", "devices/periodic"} <= set(MODEL)
+    assert {"strides", "swing", "observer", "task_error", "explicit", "pacing",
+            "devices/periodic", "devices/frequency"} <= set(MODEL)
     for mod in MODEL:
         tree = ast.parse(open(os.path.join(root, mod + ".py")).read())
         for node in ast.walk(tree):

@@ -199,21 +199,3 @@ def test_high_noise_after_experience_follows_the_sweep_end(metronome_runs):
     down = _after_experience(metronome_runs["high-down"], "step_frequency")
     assert down > 0.005 and _after_experience(metronome_runs["high-down"], "energy_rate") < 0
     assert up < 0.0
-
-
-def test_new_model_modules_import_no_workflow_module():
-    import ast
-    import os
-
-    workflow = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis",
-                "experiments", "protocols", "reference", "bench", "measures", "pandas",
-                "matplotlib", "tqdm"}
-    root = os.path.dirname(lj.__file__)
-    for mod in ("pacing", "devices/frequency"):
-        tree = ast.parse(open(os.path.join(root, mod + ".py")).read())
-        for node in ast.walk(tree):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] + [a.name for a in node.names]
-                     if isinstance(node, ast.ImportFrom) else [])
-            for n in names:
-                assert not set(n.replace("locad_jax.", "").split(".")) & workflow, (mod, n)

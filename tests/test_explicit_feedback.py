@@ -179,22 +179,3 @@ def test_gain_is_lost_when_feedback_is_removed(populations, name):
     assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
     # all participants walk
     assert not populations[name].fallen.any()
-
-
-def test_module_is_in_the_model_layer():
-    """explicit.py imports no workflow module (test_components' rule, for this module)."""
-    import ast
-    import os
-
-    workflow = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis",
-                "experiments", "protocols", "reference", "bench", "measures", "compare",
-                "theories", "pandas", "matplotlib", "tqdm"}
-    path = os.path.join(os.path.dirname(lj.__file__), "explicit.py")
-    for node in ast.walk(ast.parse(open(path).read())):
-        names = []
-        if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            names = [node.module or ""] + [a.name for a in node.names]
-        for n in names:
-            assert not set(n.replace("locad_jax.", "").split(".")) & workflow, n

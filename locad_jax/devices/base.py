@@ -23,6 +23,8 @@ The half step handles any number of such forces with no special cases.
 
 from typing import Callable, NamedTuple
 
+import numpy as np
+
 
 class Device(NamedTuple):
     """A registered device (static: hashable).
@@ -54,3 +56,8 @@ class Device(NamedTuple):
     events: Callable | None = None
     feedback: Callable | None = None
     records: Callable | None = None
+
+
+def magnitude_active(group) -> bool:
+    """``Device.active`` of a group whose ``magnitude`` 0 means absent (concrete values)."""
+    return bool(np.any(np.asarray(group.magnitude) != 0))

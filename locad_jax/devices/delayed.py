@@ -21,11 +21,10 @@ more than one step would need more than one remembered step in the state.
 from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
-import numpy as np
 
 from .. import safe
 from ..spec import Spec
-from .base import Device
+from .base import Device, magnitude_active
 from .exoskeleton import Triangle
 
 
@@ -49,7 +48,7 @@ def stance(dev: DelayedExoskeleton, prev_theta_end, theta_end) -> Triangle:
 
 DEVICE = Device(
     name="exo_delayed", field="exo_delayed",
-    active=lambda dev: bool(np.any(np.asarray(dev.magnitude) != 0)),
+    active=magnitude_active,
     init=lambda dev, p_default: jnp.asarray(p_default[0]),
     stance=stance,
     update=lambda dev, prev_theta_end, theta_end: theta_end,

@@ -7,10 +7,9 @@ magnitude ``a`` at ``q + w``; it acts from time ``t_on`` on.
 from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
-import numpy as np
 
 from ..spec import Spec
-from .base import Device
+from .base import Device, magnitude_active
 
 
 class Exoskeleton(NamedTuple):
@@ -53,12 +52,8 @@ def triangle(exo: Exoskeleton) -> Triangle:
     return Triangle(exo.magnitude, exo.half_width, exo.start_angle, exo.start_time)
 
 
-def active(exo: Exoskeleton) -> bool:
-    return bool(np.any(np.asarray(exo.magnitude) != 0))
-
-
 DEVICE = Device(
-    name="exo", field="exo", active=active,
+    name="exo", field="exo", active=magnitude_active,
     init=lambda exo, p_default: (),
     stance=lambda exo, state, theta_end: triangle(exo),
     update=lambda exo, state, theta_end: state,

@@ -27,10 +27,9 @@ release's delay of one step), 2 the previous stride's step on the same leg,
 from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
-import numpy as np
 
 from ..spec import Spec
-from .base import Device
+from .base import Device, magnitude_active
 from .exoskeleton import Triangle
 
 #: Steps of history the state keeps (the largest delay).
@@ -80,7 +79,7 @@ def update(dev: FrequencyExoskeleton, history, theta_end):
 
 DEVICE = Device(
     name="exo_freq", field="exo_freq",
-    active=lambda dev: bool(np.any(np.asarray(dev.magnitude) != 0)),
+    active=magnitude_active,
     init=lambda dev, p_default: jnp.full((MAX_DELAY,), p_default[0]),
     stance=stance, update=update,
 )

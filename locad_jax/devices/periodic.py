@@ -49,7 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..spec import Spec
-from .base import Device
+from .base import Device, magnitude_active
 
 _TIME = "time unit sqrt(L/g) (0.311 s)"
 #: Shortest period allowed (time units): bounds the impulses a half step can hold.
@@ -149,12 +149,8 @@ def events(dev: PeriodicExoskeleton) -> int:
     return int(MAX_HALF_STEP // period) + 1
 
 
-def active(dev: PeriodicExoskeleton) -> bool:
-    return bool(np.any(np.asarray(dev.magnitude) != 0))
-
-
 DEVICE = Device(
-    name="exo_periodic", field="exo_periodic", active=active,
+    name="exo_periodic", field="exo_periodic", active=magnitude_active,
     init=lambda dev, p_default: (),
     stance=lambda dev, state, theta_end: train(dev),
     update=lambda dev, state, theta_end: state,

@@ -34,7 +34,7 @@ _PUBLIC = {
     "BeltSchedule": "schedule", "make_schedule": "schedule", "pad_schedule": "schedule",
     "SimResult": "simulation", "init_population_carry": "simulation",
     "participant_keys": "simulation", "simulate": "simulation",
-    "simulate_population": "simulation",
+    "simulate_population": "simulation", "simulate_population_traced": "simulation",
     "Carry": "strides", "init_carry": "strides", "stride": "strides", "walk": "strides",
     "Environment": "walker", "StepOut": "walker", "step": "walker",
 }

@@ -191,6 +191,36 @@ def _population(keys, params, schedule, p_default, carry, noise, *, config, axes
 _population_jit = jax.jit(_population, static_argnames=("config", "axes_def", "axes_leaves"))
 
 
+def simulate_population_traced(keys, params: Params, schedule: sch.BeltSchedule, config: Config,
+                               *, noise: noise_mod.Noise | None = None,
+                               carry: Carry | None = None, p_default=None) -> SimResult:
+    """:func:`simulate_population` without validation or jit, for use inside JAX transforms.
+
+    ``params`` may hold tracers (``jax.jvp``, ``jax.grad``, ``jax.vmap`` over
+    them). Nothing is checked: validate and resolve at the boundary first,
+    with concrete values, ``config = resolve(config, schedule, params)``
+    (:func:`locad_jax.config.resolve`), and pass a schedule of float64 arrays
+    (:func:`locad_jax.schedule.make_schedule`).
+
+    Args:
+      keys: (P,) keys, or None with explicit ``noise`` (P, n_strides, ...).
+      params: each leaf shared (its declared shape) or per participant (leading P).
+      schedule: one schedule (knots (K,)) or a batched one ((P, K)).
+      config: a resolved static configuration.
+
+    Returns:
+      :class:`SimResult` with a leading participant axis; equal to
+      :func:`simulate_population` with the same inputs.
+    """
+    params = as_arrays(params)
+    p0 = jnp.asarray(C.DEFAULT_P if p_default is None else p_default, jnp.float64)
+    in_axes = (None if keys is None else 0, batch_axes(params),
+               sch.BeltSchedule(*(0 if jnp.ndim(schedule.t) == 2 else None,) * 2), None,
+               None if carry is None else 0, None if noise is None else 0)
+    return jax.vmap(functools.partial(_single, config=config), in_axes=in_axes)(
+        keys, params, schedule, p0, carry, noise)
+
+
 def simulate_population(keys, params: Params = Params(), schedule=None,
                         config: Config = Config(), *, noise: noise_mod.Noise | None = None,
                         carry: Carry | None = None, p_default=None) -> SimResult:

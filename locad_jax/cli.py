@@ -4,7 +4,7 @@
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--set NAME=VALUE ...] [--out DIR]
     locad run --from RUN.json [--out DIR]
-    locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N]
+    locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N] [--scheduler ADDRESS | --workers N]
     locad params
     locad report [--participants N] [--seed S] [--out DIR]
     locad compare EXPERIMENT [--participants N] [--seed S] [--strides N]
@@ -90,15 +90,17 @@ def _positive(flag, value):
         raise ValueError(f"{flag}={value}: must be >= 1")
 
 
-def compile_cache(args) -> None:
-    """Turn on JAX's persistent compilation cache unless switched off."""
+def compile_cache(args) -> str | None:
+    """Turn on JAX's persistent compilation cache unless switched off; returns its folder."""
     import jax
 
     if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
-        return
+        return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "locad_jax", "jax"))
+    folder = os.path.join(base, "locad_jax", "jax")
+    jax.config.update("jax_compilation_cache_dir", folder)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    return folder
 
 
 def falls_text(fallen, fall_stride, shown: int = 5) -> str:
@@ -307,11 +309,23 @@ def cmd_sweep(args):
     name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0].replace("_", "-")
     out = args.out or os.path.join("runs", f"sweep-{name}")
     check_out(out)
-    compile_cache(args)
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("give one of --scheduler ADDRESS or --workers N, not both")
+    if args.workers is not None:
+        _positive("--workers", args.workers)
+    cache = compile_cache(args)
     from .analysis import sensitivity
 
     try:
-        sweep.run_sweep(args.spec, out, progress=not args.quiet, chunk_rows=args.chunk_rows)
+        if args.scheduler is None and args.workers is None:
+            sweep.run_sweep(args.spec, out, progress=not args.quiet, chunk_rows=args.chunk_rows)
+        else:
+            from . import cluster
+
+            with cluster.connect(args.scheduler, args.workers) as client:
+                sweep.run_sweep(args.spec, os.path.abspath(out), progress=not args.quiet,
+                                chunk_rows=args.chunk_rows, client=client,
+                                compile_cache_dir=cache)
     except KeyboardInterrupt:
         man = os.path.join(out, "manifest.json")
         done, total = 0, "?"
@@ -322,6 +336,10 @@ def cmd_sweep(args):
         cmd = ["locad", "sweep", args.spec, "--out", out]
         if args.chunk_rows:
             cmd += ["--chunk-rows", str(args.chunk_rows)]
+        if args.scheduler:
+            cmd += ["--scheduler", args.scheduler]
+        if args.workers:
+            cmd += ["--workers", str(args.workers)]
         raise Interrupted(f"{done} of {total} chunks done in {out}; resume with: "
                           f"{shlex.join(cmd)}") from None
     df = sweep.load(out)
@@ -394,6 +412,11 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
     sw.add_argument("--chunk-rows", type=int, help="rows (point x participant) per chunk "
                     "(default: from the spec's memory budget); the numbers do not depend on it")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks as tasks on the Dask "
+                    "cluster of this scheduler (e.g. tcp://10.0.0.5:8786); --out must be a "
+                    "folder every worker can write (pip install 'locad_jax[cluster]')")
+    sw.add_argument("--workers", type=int, metavar="N", help="run the chunks on a local Dask "
+                    "cluster of N worker processes (one thread each)")
     rp = command("report", cmd_report, "Supplementary Table 1: group comparisons",
                  parents=[jax_opts])
     rp.add_argument("--participants", type=int, default=16, help="participants per group")

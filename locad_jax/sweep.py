@@ -150,7 +150,95 @@ def _batch(exp, rows, keys_all, points):
     return keys, params, schedule
 
 
-def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None = None):
+def _chunks(spec, size):
+    """The sweep's rows (point, participant) cut into chunks of ``size`` rows."""
+    rows = [(g, j) for g in range(len(spec["points"])) for j in range(spec["participants"])]
+    return [rows[i:i + size] for i in range(0, len(rows), size)]
+
+
+def _part(out, c) -> str:
+    return os.path.join(out, "strides", f"part-{c:05d}.parquet")
+
+
+def _written(out, c, fingerprint):
+    """The chunk record stored in chunk ``c``'s part file (None: absent or another sweep's).
+
+    A part file is written atomically with its chunk record in the schema
+    metadata, so a part on disk is a finished chunk even when the client that
+    asked for it died before noting it in the manifest.
+    """
+    path = _part(out, c)
+    if not os.path.exists(path):
+        return None
+    import pyarrow.parquet as pq
+
+    meta = (pq.read_schema(path).metadata or {}).get(b"locad.chunk")
+    if meta is None:
+        return None
+    info = json.loads(meta)
+    return info if info.get("fingerprint") == fingerprint and info.get("chunk") == c else None
+
+
+def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: int, out: str,
+              compile_cache_dir: str | None = None) -> dict:
+    """Simulate chunk ``c`` of a sweep and write ``strides/part-{c:05d}.parquet`` atomically.
+
+    Self-contained: everything comes from the arguments (plain data, sent to a
+    worker process or another machine), nothing from the caller's memory. The
+    rows, their keys and parameters follow from the spec alone, so the chunk's
+    numbers are bitwise the same wherever and however often it runs.
+
+    Args:
+      spec: the loaded spec (:func:`load_spec`).
+      spec_dir: folder a TOML experiment file in the spec is relative to.
+      fingerprint: the sweep's fingerprint; checked against ``spec`` and the
+        manifest in ``out`` (a task of another sweep never writes there).
+      c: chunk index; chunk_rows: rows per chunk (the manifest's).
+      out: the sweep's output folder (shared by every worker).
+      compile_cache_dir: JAX's persistent compilation cache for this process.
+
+    Returns:
+      the chunk record ``{"chunk", "fingerprint", "rows", "wall_s", "falls"}``.
+    """
+    if _fingerprint(spec) != fingerprint:
+        raise ValueError(f"chunk {c}: the spec does not match fingerprint {fingerprint}")
+    man_path = os.path.join(out, "manifest.json")
+    if os.path.exists(man_path):
+        with open(man_path) as f:
+            if json.load(f).get("fingerprint") != fingerprint:
+                raise ValueError(f"{out}: holds a different sweep (fingerprint)")
+    if compile_cache_dir:
+        jax.config.update("jax_compilation_cache_dir", compile_cache_dir)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    t0 = time.perf_counter()
+    exp = experiments.find(spec["experiment"], spec_dir)
+    n_strides = int(spec.get("strides", exp.n_strides))
+    points = spec["points"]
+    chunk = _chunks(spec, chunk_rows)[c]
+    keys_all = participant_keys(spec["seed"], spec["participants"])
+    # The devices active at any point act in every chunk: one program for the whole sweep.
+    active = {name for p in points for name in active_devices(exp.params(**_plain(p)))}
+    devices = tuple(name for name in dev.REGISTRY if name in active)
+    keys, params, schedule = _batch(exp, chunk, keys_all, points)
+    record = TABLE_RECORDS + tuple(r for r in exp.records if r not in TABLE_RECORDS)
+    res = runner.run_population(keys, params, schedule, n_strides, record,
+                                spec["record_every"], devices=devices, config=exp.config)
+    df = res.table(exp.protocol)
+    row_idx = df["participant"].to_numpy()
+    df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
+    df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
+    for name in sorted({k for p in points for k in p}):
+        vals = np.asarray([points[g].get(name, _default(exp, name)) for g, _ in chunk], float)
+        df.insert(1, name, vals[row_idx])
+    info = {"chunk": c, "fingerprint": fingerprint, "rows": len(chunk),
+            "wall_s": time.perf_counter() - t0, "falls": int(res.fallen.sum())}
+    writing.write_parquet(df, _part(out, c), column_metadata(df.columns),
+                          metadata={"locad.chunk": json.dumps(info)})
+    return info
+
+
+def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None = None,
+              client=None, compile_cache_dir: str | None = None):
     """Run (or resume) a sweep; returns the path of its Parquet dataset.
 
     Args:
@@ -159,18 +247,21 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
       progress: progress bar over chunks.
       chunk_rows: rows per chunk (>= 1; default: from the memory budget). The
         numbers do not depend on it (bitwise).
+      client: a ``dask.distributed.Client``: the missing chunks run as its
+        tasks (:func:`run_chunk`), on its workers; None: here, one by one.
+        ``out`` must then be a folder every worker can write.
+      compile_cache_dir: JAX's persistent compilation cache for the workers.
     """
     if chunk_rows is not None and (isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int)
                                    or chunk_rows < 1):
         raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
     spec = load_spec(spec_path)
-    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(spec_path)))
+    spec_dir = os.path.dirname(os.path.abspath(spec_path))
+    exp = experiments.find(spec["experiment"], spec_dir)
     n_strides = int(spec.get("strides", exp.n_strides))
     P, points = spec["participants"], spec["points"]
-    rows = [(g, j) for g in range(len(points)) for j in range(P)]
     n_rec = -(-n_strides // spec["record_every"])
     size = chunk_rows or rows_per_chunk(n_rec, spec["memory_budget_mb"])
-    chunks = [rows[i:i + size] for i in range(0, len(rows), size)]
     fp = _fingerprint(spec)
     os.makedirs(os.path.join(out, "strides"), exist_ok=True)
     man_path = os.path.join(out, "manifest.json")
@@ -183,42 +274,49 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         manifest = old
     if manifest.get("chunk_rows") not in (None, size):
         size = manifest["chunk_rows"]   # resume with the chunking already on disk
-        chunks = [rows[i:i + size] for i in range(0, len(rows), size)]
+    chunks = _chunks(spec, size)
     manifest.update({
         "spec": {k: v for k, v in spec.items() if k != "points"}, "points": points,
         "experiment": exp.name, "participants": P, "strides": n_strides, "chunk_rows": size,
         "n_chunks": len(chunks), "version": __version__, "fingerprint": fp,
         "columns_grid": sorted({k for p in points for k in p}),
     })
+    todo = []
+    for c in range(len(chunks)):
+        if str(c) in manifest["chunks"] and os.path.exists(_part(out, c)):
+            continue
+        info = _written(out, c, fp)   # finished, but its client died before noting it
+        if info is not None:
+            manifest["chunks"][str(c)] = _note(info)
+        else:
+            todo.append(c)
     writing.write_json(manifest, man_path)
-    keys_all = participant_keys(spec["seed"], P)
-    # The devices active at any point act in every chunk: one program for the whole sweep.
-    active = {name for p in points for name in active_devices(exp.params(**_plain(p)))}
-    devices = tuple(name for name in dev.REGISTRY if name in active)
     from tqdm import tqdm
 
-    for c, chunk in enumerate(tqdm(chunks, unit="chunk", disable=not progress)):
-        part = os.path.join(out, "strides", f"part-{c:05d}.parquet")
-        if str(c) in manifest["chunks"] and os.path.exists(part):
-            continue
-        t0 = time.perf_counter()
-        keys, params, schedule = _batch(exp, chunk, keys_all, points)
-        record = TABLE_RECORDS + tuple(r for r in exp.records if r not in TABLE_RECORDS)
-        res = runner.run_population(keys, params, schedule, n_strides, record,
-                                    spec["record_every"], devices=devices, config=exp.config)
-        df = res.table(exp.protocol)
-        row_idx = df["participant"].to_numpy()
-        df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
-        df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
-        for name in manifest["columns_grid"]:
-            vals = np.asarray([points[g].get(name, _default(exp, name)) for g, _ in chunk], float)
-            df.insert(1, name, vals[row_idx])
-        writing.write_parquet(df, part, column_metadata(df.columns))
-        manifest["chunks"][str(c)] = {"rows": len(chunk), "wall_s": time.perf_counter() - t0,
-                                      "falls": int(res.fallen.sum())}
+    def done(info):
+        manifest["chunks"][str(info["chunk"])] = _note(info)
         writing.write_json(manifest, man_path)
+
+    with tqdm(total=len(chunks), initial=len(chunks) - len(todo), unit="chunk",
+              disable=not progress) as bar:
+        if client is None:
+            for c in todo:
+                done(run_chunk(spec, spec_dir, fp, c, size, out))
+                bar.update()
+        else:
+            from .cluster import run_tasks
+
+            for info in run_tasks(client, run_chunk, [
+                    (spec, spec_dir, fp, c, size, out, compile_cache_dir) for c in todo],
+                    [f"locad-chunk-{fp}-{c:05d}" for c in todo]):
+                done(info)
+                bar.update()
     writing.write_json(manifest, man_path)
     return os.path.join(out, "strides")
+
+
+def _note(info) -> dict:
+    return {k: info[k] for k in ("rows", "wall_s", "falls")}
 
 
 def _default(exp, name):
@@ -232,4 +330,4 @@ def load(out: str) -> pd.DataFrame:
     return pd.read_parquet(os.path.join(out, "strides"))
 
 
-__all__ = ["SWEEPABLE", "load", "load_spec", "run_sweep", "rows_per_chunk"]
+__all__ = ["SWEEPABLE", "load", "load_spec", "run_chunk", "run_sweep", "rows_per_chunk"]

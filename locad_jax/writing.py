@@ -20,12 +20,13 @@ def _atomic(path, write):
             os.remove(tmp)
 
 
-def write_parquet(df, path, columns: dict | None = None):
+def write_parquet(df, path, columns: dict | None = None, metadata: dict | None = None):
     """Write a DataFrame to Parquet atomically.
 
     ``columns`` (``{column: {"unit", "description"}}``) goes into the schema
     metadata as JSON under ``b"locad.columns"`` and into each field's metadata
-    (``b"unit"``, ``b"description"``).
+    (``b"unit"``, ``b"description"``); ``metadata`` (``{name: text}``) adds
+    further schema metadata.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -37,6 +38,9 @@ def write_parquet(df, path, columns: dict | None = None):
                   if f.name in columns else f for f in table.schema]
         meta = {**(table.schema.metadata or {}), b"locad.columns": json.dumps(columns).encode()}
         table = table.cast(pa.schema(fields, metadata=meta))
+    if metadata:
+        table = table.replace_schema_metadata(
+            {**(table.schema.metadata or {}), **{k.encode(): v.encode() for k, v in metadata.items()}})
     _atomic(path, lambda tmp: pq.write_table(table, tmp))
 
 

@@ -7,18 +7,31 @@ The public names below are the model layer; they are imported on first use
 (PEP 562), so that ``locad experiments`` and ``locad --help`` start without
 JAX. The model layer imports no pandas, matplotlib or tqdm; the workflow
 layer (``runner``, ``sweep``, ``table``, ``plots``, ``cli``,
-``locad_jax.analysis``) is imported on demand. Importing the package
-enables float64 (``jax_enable_x64``) for the process.
+``locad_jax.analysis``) is imported on demand.
+
+Importing the package enables float64 (``jax_enable_x64``) for the whole
+process: the model is float64 by design (the golden tests' tolerances). Set
+``LOCAD_JAX_NO_X64=1`` before the import to leave JAX's setting alone: the
+model then computes at the process's precision (float32 unless the process
+enables x64 itself; README "float32").
 """
 
 import importlib
 import os
 import sys
 
-if "jax" in sys.modules:
-    sys.modules["jax"].config.update("jax_enable_x64", True)
+if os.environ.get("LOCAD_JAX_NO_X64", "") in ("", "0"):
+    if "jax" in sys.modules:
+        sys.modules["jax"].config.update("jax_enable_x64", True)
+    else:
+        os.environ["JAX_ENABLE_X64"] = "1"   # read by JAX when it is first imported
 else:
-    os.environ["JAX_ENABLE_X64"] = "1"   # read by JAX when it is first imported
+    import warnings
+
+    # The model asks for float64 by name; without x64 JAX gives float32 and warns at
+    # each request (attributed to the package's modules): expected in this mode.
+    warnings.filterwarnings("ignore", message="Explicitly requested dtype",
+                            module=r"locad_jax(\..*)?$")
 
 __version__ = "0.2.0"
 

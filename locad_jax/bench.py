@@ -5,7 +5,10 @@ for populations of several sizes and prints, per size, the compile time,
 the run time after compilation (best and median of ``--repeats`` runs: a
 shared 2-core machine varies by up to ~25% from run to run), the
 throughput at the best time and the process's peak resident memory.
-``--json`` ends the output with a JSON list.
+``--json`` ends the output with a JSON list. Each figure comes with its
+ratio to the authors' release under GNU Octave (:data:`RELEASE_S_PER_STRIDE`
+per stride for one participant): the speed-up factor. The device (kind,
+platform, count) and the float type are printed and in every JSON row.
 
     python -m locad_jax.bench [--sizes 1 64 256 1024] [--strides 3950] [--repeats 3] [--json]
     python -m locad_jax.bench --sizes 10000 --strides 4000 --record J --every 10 --repeats 1
@@ -26,6 +29,9 @@ from .protocols import CLASSIC_SPLIT_BELT
 from .simulation import participant_keys, simulate_population
 
 
+#: The authors' release under GNU Octave: seconds per stride for one participant (measured).
+RELEASE_S_PER_STRIDE = 0.62
+
 _COMPILE_S = []
 
 
@@ -39,6 +45,19 @@ jax.monitoring.register_event_duration_secs_listener(_on_event)
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def device_info() -> dict:
+    """The device the benchmark runs on: kind, platform, count; and the float type."""
+    d = jax.devices()[0]
+    return {"device_kind": d.device_kind, "device_platform": d.platform,
+            "device_count": jax.device_count(), "local_device_count": jax.local_device_count(),
+            "dtype": "float64" if jax.config.jax_enable_x64 else "float32"}
+
+
+def speedup(participant_strides_per_s: float) -> float:
+    """Throughput as a multiple of the release's (1 / RELEASE_S_PER_STRIDE)."""
+    return participant_strides_per_s * RELEASE_S_PER_STRIDE
 
 
 def run(sizes, n_strides: int, repeats: int = 3,
@@ -62,8 +81,11 @@ def run(sizes, n_strides: int, repeats: int = 3,
             "run_s_median": statistics.median(walls), "repeats": repeats,
             "compile_s": compile_s,
             "participant_strides_per_s": n * n_strides / wall,
+            "speedup_vs_release": speedup(n * n_strides / wall),
+            "release_s_per_stride": RELEASE_S_PER_STRIDE,
             "peak_rss_mb": _peak_rss_mb(), "falls": int(res.fallen.sum()),
             "device": jax.devices()[0].device_kind, "platform": platform.machine(),
+            **device_info(),
         })
     return rows
 
@@ -78,15 +100,18 @@ def main(argv=None):
     ap.add_argument("--every", type=int, default=1, help="keep every k-th stride")
     ap.add_argument("--json", action="store_true", help="end with a JSON list of the rows")
     args = ap.parse_args(argv)
-    print(f"classic split belt, {args.strides} strides, float64, "
-          f"{jax.devices()[0].device_kind} ({jax.device_count()} device)")
+    info = device_info()
+    print(f"classic split belt, {args.strides} strides, {info['dtype']}, "
+          f"{info['device_kind']} ({info['device_platform']}, {info['device_count']} "
+          f"device{'s' if info['device_count'] > 1 else ''}); x release: throughput over the "
+          f"release's 1 / {RELEASE_S_PER_STRIDE} s per stride per participant")
     print(f"{'participants':>12} {'compile s':>10} {'best s':>8} {'median s':>9} "
-          f"{'part-strides/s':>15} {'peak MB':>8}")
+          f"{'part-strides/s':>15} {'x release':>10} {'peak MB':>8}")
     rows = run(args.sizes, args.strides, args.repeats, tuple(args.record), args.every)
     for r in rows:
         print(f"{r['participants']:>12} {r['compile_s']:>10.1f} {r['run_s']:>8.2f} "
               f"{r['run_s_median']:>9.2f} {r['participant_strides_per_s']:>15,.0f} "
-              f"{r['peak_rss_mb']:>8.0f}")
+              f"{r['speedup_vs_release']:>10,.0f} {r['peak_rss_mb']:>8.0f}")
     if args.json:
         print(json.dumps(rows))
 

@@ -67,6 +67,19 @@ def block_index(n_rows: int) -> list:
     return out
 
 
+def device_groups(blocks: list) -> list:
+    """Blocks run together, one per local device: with D devices, D consecutive
+    blocks' rows form one call (padded with copies of the first block), sharded so
+    that each device holds one block of :data:`BLOCK_ROWS` rows, the shape every
+    block has on one device (:func:`locad_jax.simulation.row_sharding`). One
+    device: the blocks themselves."""
+    d = jax.local_device_count()
+    if d < 2:
+        return blocks
+    blocks = blocks + [blocks[0]] * (-len(blocks) % d)
+    return [np.concatenate(blocks[i:i + d]) for i in range(0, len(blocks), d)]
+
+
 def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                    record=TABLE_RECORDS, record_every: int = 1,
                    progress: bool = False, devices: tuple | None = None,
@@ -100,12 +113,12 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     batched = np.ndim(schedule.t) == 2
     blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
                BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
-              for ix in block_index(n_rows)]
+              for ix in device_groups(block_index(n_rows))]
     chunk = chunk_size(n_strides, record_every)
     extra = dict(config or {})
     cfg = config_for(params, schedule, chunk, record, record_every=min(record_every, chunk),
                      devices=devices, **extra)
-    carries = [init_population_carry(s, cfg, BLOCK_ROWS, params=p) for _, p, s in blocks]
+    carries = [init_population_carry(s, cfg, len(k), params=p) for k, p, s in blocks]
     recs, strides = [[] for _ in blocks], []
     t0 = time.perf_counter()
     with tqdm(total=n_rows * n_strides, unit=" participant-strides", unit_scale=True,
@@ -123,7 +136,8 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                 if b == 0:
                     strides.append(np.asarray(res.stride[0]))
                     bar.set_description("simulating")
-                bar.update(min(BLOCK_ROWS, n_rows - b * BLOCK_ROWS) * step)
+                size = len(k)
+                bar.update(max(0, min(size, n_rows - b * size)) * step)
             done += step
     records = {k: np.concatenate([np.concatenate([r[k] for r in rb], axis=1)
                                   for rb in recs])[:n_rows] for k in recs[0][0]}

@@ -269,5 +269,37 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
         None if noise is None else 0,
     )
     leaves, treedef = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
-    return _population_jit(keys, params, schedule, _p_default(p_default), carry, noise,
-                           config=config, axes_def=treedef, axes_leaves=tuple(leaves))
+    sharding = row_sharding()
+    pad = 0 if sharding is None else -batch % sharding.mesh.size
+    if sharding is not None:
+        def rows(tree, axes):
+            return jax.tree_util.tree_map(
+                lambda a, x: x if a is None else jax.tree_util.tree_map(
+                    lambda y: _shard_rows(y, pad, sharding), x), axes, tree,
+                is_leaf=lambda x: x is None)
+
+        keys, params, schedule, _, carry, noise = rows(
+            (keys, params, schedule, None, carry, noise), in_axes)
+    res = _population_jit(keys, params, schedule, _p_default(p_default), carry, noise,
+                          config=config, axes_def=treedef, axes_leaves=tuple(leaves))
+    return jax.tree_util.tree_map(lambda x: x[:batch], res) if pad else res
+
+
+def row_sharding():
+    """How a population's rows lie across this host's devices: a 1-D mesh over
+    ``jax.local_devices()`` (axis ``"participants"``), rows split along it; None with
+    one device (nothing is sharded, nothing changes)."""
+    devs = jax.local_devices()
+    if len(devs) < 2:
+        return None
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    return NamedSharding(Mesh(np.asarray(devs), ("participants",)), PartitionSpec("participants"))
+
+
+def _shard_rows(x, pad, sharding):
+    """``x`` (rows on axis 0) padded with ``pad`` copies of its first row, split across
+    the devices."""
+    if pad:
+        x = jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)])
+    return jax.device_put(x, sharding)

@@ -16,7 +16,8 @@ Every (point, participant) pair is one row of a population; rows run in
 chunks sized to the memory budget. A chunk is a self-contained unit of work
 (rows, their keys and parameters are known from the spec alone), written as
 ``strides/part-NNNNN.parquet`` atomically, so an interrupted sweep resumes
-where it stopped and a distributed executor could schedule chunks anywhere.
+where it stopped, and chunks run anywhere: :func:`run_chunk` is the task a
+Dask cluster runs (``run_sweep(..., client=...)``, :mod:`locad_jax.cluster`).
 Participant j uses the same key at every grid point (common random numbers),
 so the same seed gives the same numbers, bitwise, at any chunk size (every
 chunk runs as blocks of :data:`locad_jax.runner.BLOCK_ROWS` rows).

@@ -1,0 +1,31 @@
+"""The fidelity script uses the golden tests' tolerances; the bench reports device and ratio."""
+
+import importlib.util
+import os
+
+import jax
+
+from locad_jax import bench, fidelity
+
+HERE = os.path.dirname(__file__)
+
+
+def _module(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(HERE, name + ".py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fidelity_tolerances_are_the_golden_tests():
+    assert fidelity.ONESTEP_TOL == _module("test_golden_onestep").TOL
+    assert fidelity.learning_tol() == _module("test_golden_learning").TOL
+
+
+def test_bench_device_and_speedup():
+    info = bench.device_info()
+    assert info["device_platform"] == jax.devices()[0].platform and info["device_count"] >= 1
+    assert info["dtype"] == "float64"
+    # 0.62 s per stride for one participant: 1 / 0.62 participant-strides/s is x1.
+    assert abs(bench.speedup(1 / 0.62) - 1.0) < 1e-12
+    assert abs(bench.speedup(100_000) - 62_000) < 1e-6

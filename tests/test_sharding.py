@@ -1,0 +1,59 @@
+"""Populations shard across a host's devices: two CPU devices give the one-device numbers, bitwise.
+
+The two-device run is a subprocess with
+``XLA_FLAGS=--xla_force_host_platform_device_count=2`` set before JAX is
+imported; this process (one device) computes the reference.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from locad_jax import Config, Params, experiments, participant_keys, runner, simulate_population
+from locad_jax.protocols import CLASSIC_SPLIT_BELT
+
+N = 24
+CODE = """
+import json, sys
+import numpy as np
+import jax
+from locad_jax import Config, Params, experiments, participant_keys, runner, simulate_population
+from locad_jax.protocols import CLASSIC_SPLIT_BELT
+r = runner.run(experiments.get("classic-split-belt"), 20, seed=1, n_strides={N})
+res = simulate_population(participant_keys(0, 3), Params(), CLASSIC_SPLIT_BELT.schedule(),
+                          Config(n_strides={N}, record=("J", "theta_end")))
+big = simulate_population(participant_keys(0, 4), Params(), CLASSIC_SPLIT_BELT.schedule(),
+                          Config(n_strides={N}, record=("J", "theta_end")))
+out = {{"run_" + k: v for k, v in r.records.items()}}
+out.update({{"pop_" + k: np.asarray(v) for k, v in res.records.items()}})
+np.savez(sys.argv[1], **out)
+shards = {{str(s.device): s.data.shape[0] for s in big.records["J"].addressable_shards}}
+print(json.dumps({{"devices": jax.local_device_count(), "shards": shards}}))
+""".format(N=N)
+
+
+@pytest.mark.slow   # two processes, each compiling two programs
+def test_two_host_devices_give_the_one_device_numbers_bitwise(tmp_path):
+    assert jax.local_device_count() == 1
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    path = tmp_path / "two.npz"
+    out = subprocess.run([sys.executable, "-c", CODE, str(path)], env=env, capture_output=True,
+                         text=True)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["devices"] == 2
+    assert sorted(info["shards"].values()) == [2, 2]   # 4 rows, 2 on each device
+    r = runner.run(experiments.get("classic-split-belt"), 20, seed=1, n_strides=N)
+    res = simulate_population(participant_keys(0, 3), Params(), CLASSIC_SPLIT_BELT.schedule(),
+                              Config(n_strides=N, record=("J", "theta_end")))
+    two = np.load(path)
+    ours = {"run_" + k: v for k, v in r.records.items()}
+    ours.update({"pop_" + k: np.asarray(v) for k, v in res.records.items()})
+    assert set(two.files) == set(ours)
+    for k in ours:   # the runner's blocks (one per device) and a padded population (3 -> 4 rows)
+        np.testing.assert_array_equal(two[k], ours[k], err_msg=k)

@@ -302,6 +302,10 @@ def cmd_compare(args):
 
 def cmd_sweep(args):
     _positive("--chunk-rows", args.chunk_rows)
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("give one of --scheduler ADDRESS or --workers N, not both")
+    if args.workers is not None:
+        _positive("--workers", args.workers)
     from . import sweep, sweeps
 
     args.spec = sweeps.path(args.spec)
@@ -309,10 +313,6 @@ def cmd_sweep(args):
     name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0].replace("_", "-")
     out = args.out or os.path.join("runs", f"sweep-{name}")
     check_out(out)
-    if args.scheduler is not None and args.workers is not None:
-        raise ValueError("give one of --scheduler ADDRESS or --workers N, not both")
-    if args.workers is not None:
-        _positive("--workers", args.workers)
     cache = compile_cache(args)
     from .analysis import sensitivity
 

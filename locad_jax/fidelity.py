@@ -40,6 +40,11 @@ def learning_tol() -> dict:
     return g
 
 
+#: tests/test_golden_learning.py::test_exo_step_time_drift: the exoskeleton case's step
+#: times drift from the release's solver error at the torque's kinks; bound 3.5e-6.
+EXO_DRIFT_TOL = {"step_time_1": 3.5e-6, "step_time_2": 3.5e-6}
+
+
 def _worst(errs: dict, tols: dict) -> dict:
     col = max(errs, key=lambda c: errs[c] / tols[c])
     return {"column": col, "error": errs[col], "tolerance": tols[col],
@@ -73,7 +78,10 @@ def measure(ref_dir: str) -> list:
         scale = 30.0 if name == "exo_negative" else 1.0
         errs = {c: float(np.nanmax(np.abs(ours[c].to_numpy(float) - exp[c].to_numpy(float))))
                 for c in tols}
-        row = _worst(errs, {c: t * scale for c, t in tols.items()})
+        tol = {c: t * scale for c, t in tols.items()}
+        if name == "exo_negative":
+            tol.update(EXO_DRIFT_TOL)
+        row = _worst(errs, tol)
         rows.append({"file": f"learning/{name}/expected.csv", **row, "fall_mismatches": 0})
     return rows
 

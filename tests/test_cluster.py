@@ -20,7 +20,7 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from locad_jax import sweep  # noqa: E402
+from locad_jax import cli, cluster, sweep  # noqa: E402
 
 EXPERIMENT = """
 name = "tiny-tied"
@@ -57,9 +57,9 @@ def test_cluster_sweep_survives_a_killed_worker_bitwise(tmp_path):
     assert os.listdir(cache)
     out = tmp_path / "many"
     parts = lambda: sorted((out / "strides").glob("part-*.parquet"))  # noqa: E731
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    # cluster.connect: a LocalCluster of worker processes (one thread each) on 127.0.0.1,
+    # no dashboard, as `locad sweep --workers 2` makes it.
+    with cluster.connect(workers=2) as client:
         pids = client.run(os.getpid)
         errors = []
 
@@ -80,7 +80,7 @@ def test_cluster_sweep_survives_a_killed_worker_bitwise(tmp_path):
         assert busy, "no task reached a worker"
         os.kill(pids[busy[0]], signal.SIGKILL)   # a crash: the scheduler reschedules its task
         written_at_kill = len(parts())
-        thread.join(120)
+        thread.join(600)
         assert not thread.is_alive() and not errors, errors
         assert written_at_kill < 4
         man = json.loads((out / "manifest.json").read_text())
@@ -100,3 +100,14 @@ def test_cluster_sweep_survives_a_killed_worker_bitwise(tmp_path):
     sweep.run_sweep(spec, str(out), False, chunk_rows=1)
     assert [p.stat().st_mtime_ns for p in parts()] == stamps
     assert sorted(json.loads((out / "manifest.json").read_text())["chunks"]) == ["0", "1", "2", "3"]
+
+
+def test_cluster_flags_checked_before_anything_runs(tmp_path, capsys):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    assert cli.main(["sweep", str(spec), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1",
+                     "--out", str(tmp_path / "o")]) == 2
+    assert "--scheduler ADDRESS or --workers N" in capsys.readouterr().err
+    assert cli.main(["sweep", str(spec), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "--workers=0" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -19,7 +19,10 @@ def _module(name):
 
 def test_fidelity_tolerances_are_the_golden_tests():
     assert fidelity.ONESTEP_TOL == _module("test_golden_onestep").TOL
-    assert fidelity.learning_tol() == _module("test_golden_learning").TOL
+    learning = _module("test_golden_learning")
+    assert fidelity.learning_tol() == learning.TOL
+    assert set(fidelity.EXO_DRIFT_TOL) == learning.EXO_DRIFT
+    assert "drift <= 3.5e-6" in open(learning.__file__).read()
 
 
 def test_bench_device_and_speedup():

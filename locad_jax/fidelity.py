@@ -114,7 +114,7 @@ def main(argv=None):
     print(f"{'golden file':38s} {'worst column':>14s} {'error':>10s} {'tolerance':>10s} "
           f"{'x tol':>9s} {'max abs err':>11s} {'falls differ':>12s}")
     for r in rows:
-        print(f"{r['file']:38s} {r['column']:>14s} {r['error']:>10.2e} {r['tolerance']:>10.0e} "
+        print(f"{r['file']:38s} {r['column']:>14s} {r['error']:>10.2e} {r['tolerance']:>10.2g} "
               f"{r['x_tol']:>9.3g} {r['worst_abs_error']:>11.2e} {r['fall_mismatches']:>12d}")
     if args.json:
         print(json.dumps(rows))

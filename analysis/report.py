@@ -122,22 +122,36 @@ COLUMNS = ["comparison", "figure", "measure", "group_a", "group_b", "n_a", "n_b"
            "paper_direction", "found_direction", "agrees"]
 
 
+def _vary_tag(vary) -> str:
+    if not vary:
+        return ""
+    import hashlib
+
+    from locad_jax.variability import describe
+
+    return "-v" + hashlib.sha256(describe(vary).encode()).hexdigest()[:8]
+
+
 def simulate_groups(names, participants: int, seed: int, progress: bool = False,
-                    cache: str | None = None, n_strides: int | None = None) -> dict:
+                    cache: str | None = None, n_strides: int | None = None,
+                    vary: dict | None = None) -> dict:
     """Per-stride tables of each experiment in ``names`` (``participants`` each).
 
     With ``cache`` (a folder), each group's table is kept there as Parquet and
-    reused by a later call with the same participants and seed, so an
-    interrupted report resumes.
+    reused by a later call with the same participants, seed and ``vary``, so
+    an interrupted report resumes. ``vary`` (``{name: Dist}``) draws those
+    parameters per participant in every group (a learning-rate distribution
+    replaces the interference groups' spread).
     """
     out = {}
     for name in names:
-        tag = f"{name}-p{participants}-s{seed}" + (f"-n{n_strides}" if n_strides else "")
+        tag = (f"{name}-p{participants}-s{seed}" + (f"-n{n_strides}" if n_strides else "")
+               + _vary_tag(vary))
         path = None if cache is None else os.path.join(cache, f"{tag}.parquet")
         if path and os.path.exists(path):
             out[name] = pd.read_parquet(path)
             continue
-        e = ex.get(name)
+        e = ex.get(name).with_vary(vary or {})
         r = runner.run(e, participants, seed, n_strides=n_strides, progress=progress)
         out[name] = r.table(e.protocol)
         if path:
@@ -203,11 +217,27 @@ def box_plots(values: dict, table: pd.DataFrame, path: str):
     plt.close(fig)
 
 
-def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float) -> str:
+def variability_text(vary) -> str:
+    """What varies between participants in the report's groups."""
+    from locad_jax.variability import describe
+
+    if not vary:
+        return ("release settings (per-participant learning-rate spread of 25% in the "
+                "interference groups)")
+    spread = ("" if "learning_rate" in vary else
+              "; the interference groups keep their 25% learning-rate spread")
+    return (f"release settings with per-participant variability in every group: "
+            f"{describe(vary)} (`--vary`; log-normal: mean at the nominal value"
+            + (", replacing the interference groups' 25% learning-rate spread" if
+               "learning_rate" in vary else "") + f"){spread}")
+
+
+def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float,
+             vary: dict | None = None) -> str:
     lines = [
         "# Supplementary Table 1, simulated", "",
-        f"{participants} simulated participants per group, seed {seed}, release settings "
-        f"(per-participant learning-rate spread of 25% in the interference groups); "
+        f"{participants} simulated participants per group, seed {seed}, "
+        f"{variability_text(vary)}; "
         f"this call simulated for {wall:.0f} s (groups already in groups/ are reused). Step length asymmetry (SLA) is eq. 9, relative to the "
         "fast belt. a and b are the two groups; a test's direction is about a - b.", "",
         f"Directions agreeing with the paper: {int(table.agrees.sum())} of {len(table)}.", "",
@@ -227,7 +257,7 @@ def markdown(table: pd.DataFrame, participants: int, seed: int, wall: float) -> 
 
 
 def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool = False,
-               rows=ROWS, n_strides: int | None = None) -> pd.DataFrame:
+               rows=ROWS, n_strides: int | None = None, vary: dict | None = None) -> pd.DataFrame:
     """Simulate the groups and write ``table_s1.csv``, ``report.md``, ``comparisons.png``.
 
     Each group's per-stride table is kept in ``out/groups/`` so that an
@@ -237,12 +267,18 @@ def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool =
         raise ValueError(f"participants={participants}: a t-test needs at least 3 per group")
     names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
     t0 = time.perf_counter()
+    if vary:
+        from locad_jax.experiments import _validate_vary
+
+        for name in names:
+            _validate_vary(ex.get(name).with_vary(vary))
     tables = simulate_groups(names, participants, seed, progress, os.path.join(out, "groups"),
-                             n_strides)
+                             n_strides, vary)
     wall = time.perf_counter() - t0
     table, values = table_s1(tables, rows)
     os.makedirs(out, exist_ok=True)
     writing.write_csv(table, os.path.join(out, "table_s1.csv"))
     box_plots(values, table, os.path.join(out, "comparisons.png"))
-    writing.write_text(markdown(table, participants, seed, wall), os.path.join(out, "report.md"))
+    writing.write_text(markdown(table, participants, seed, wall, vary),
+                       os.path.join(out, "report.md"))
     return table

@@ -2,11 +2,12 @@
 
     locad experiments
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
-              [--set NAME=VALUE ...] [--out DIR]
+              [--set NAME=VALUE ...] [--vary NAME=DIST ...] [--out DIR]
     locad run --from RUN.json [--out DIR]
     locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N]
     locad params
-    locad report [--participants N] [--seed S] [--out DIR]
+    locad report [--participants N] [--seed S] [--vary NAME=DIST ...] [--out DIR]
+    locad claims [--grid SPEC] [--participants N] [--strides N] [--out DIR]
     locad compare EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--theories A,B,...] [--out DIR]
 
@@ -183,6 +184,8 @@ def cmd_run(args):
             raise ValueError(f"--from {args.from_run}: experiment_spec or overrides is "
                              f"malformed ({type(err).__name__}: {err})") from None
         participants, seed, n_strides = rec["participants"], rec["seed"], rec["strides"]
+        if args.vary:
+            raise ValueError("--from: --vary comes from the file; give only --out or --quiet")
     elif args.experiment is None:
         raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")
     else:
@@ -192,6 +195,7 @@ def cmd_run(args):
 
         exp = find(args.experiment)
         overrides = parse_sets(args.set)
+        exp = _with_vary(exp, args.vary, overrides)
         participants, seed, n_strides = _population_args(args, exp)
     out = args.out or _default_out(exp.name)
     check_out(out)
@@ -209,13 +213,16 @@ def cmd_run(args):
     except KeyboardInterrupt:
         raise Interrupted("during the simulation; no files were written") from None
     df = res.table(exp.protocol)
-    writing.write_parquet(df, os.path.join(out, "strides.parquet"), column_metadata(df.columns))
+    writing.write_parquet(df, os.path.join(out, "strides.parquet"),
+                          column_metadata(df.columns, exp.varied_names))
     fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
+    from .variability import text as vary_text
     writing.write_json({
         "command": ["locad", *args.argv], "experiment": exp.name, "alias": exp.alias,
         "figure": exp.figure, "experiment_spec": exp.to_dict(), "overrides": overrides,
         "settings": {k: np.asarray(v).tolist() for k, v in flat_params(res.params).items()},
-        "learning_rate_spread": exp.learning_rate_spread, "seed": seed,
+        "learning_rate_spread": exp.learning_rate_spread,
+        "vary": {k: vary_text(v) for k, v in sorted(exp.varied.items())}, "seed": seed,
         "participants": participants, "strides": n_strides, "version": __version__,
         "versions": {"locad_jax": __version__, "jax": jax.__version__,
                      "jaxlib": jaxlib.__version__, "numpy": np.__version__,
@@ -227,6 +234,19 @@ def cmd_run(args):
     print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")
 
 
+def _with_vary(exp, items, overrides=None):
+    """``exp`` with the ``--vary NAME=DIST`` distributions, validated against the
+    parameters' ranges at the experiment's values (with ``overrides``)."""
+    if not items:
+        return exp
+    from .experiments import _validate_vary
+    from .variability import parse_items
+
+    exp = exp.with_vary(parse_items(items))
+    _validate_vary(exp, **(overrides or {}))
+    return exp
+
+
 def cmd_report(args):
     out = args.out or _default_out("report")
     if args.participants < 3:
@@ -234,12 +254,16 @@ def cmd_report(args):
     check_out(out)
     compile_cache(args)
     from .analysis.report import run_report
+    from .variability import parse_items
 
+    vary = parse_items(args.vary)
     try:
-        table = run_report(out, args.participants, args.seed, progress=not args.quiet)
+        table = run_report(out, args.participants, args.seed, progress=not args.quiet,
+                           vary=vary)
     except KeyboardInterrupt:
         cmd = shlex.join(["locad", "report", "--participants", str(args.participants),
-                          "--seed", str(args.seed), "--out", out])
+                          "--seed", str(args.seed), "--out", out]
+                         + [a for v in args.vary or [] for a in ("--vary", v)])
         raise Interrupted(f"groups already simulated are kept in {out}/groups; resume with: "
                           f"{cmd}") from None
     for _, r in table.iterrows():
@@ -248,6 +272,37 @@ def cmd_report(args):
               f"found: {r.found_direction:26s} {flag}")
     print(f"{int(table.agrees.sum())}/{len(table)} directions agree with the paper")
     print(f"wrote {out}/report.md, table_s1.csv, comparisons.png")
+
+
+def cmd_claims(args):
+    _positive("--participants", args.participants)
+    _positive("--strides", args.strides)
+    _positive("--chunk-rows", args.chunk_rows)
+    from . import sweeps
+    from .analysis import claims
+
+    grid = sweeps.path(args.grid)
+    spec = claims.load_grid(grid)
+    if (args.participants or spec.get("participants", 8)) < 3:
+        raise ValueError("--participants: a t-test needs at least 3 per group")
+    out = args.out or _default_out("claims")
+    check_out(out)
+    compile_cache(args)
+    try:
+        table, figs = claims.run_claims(grid, out, args.participants, args.strides,
+                                        progress=not args.quiet, chunk_rows=args.chunk_rows)
+    except KeyboardInterrupt:
+        cmd = ["locad", "claims", "--grid", grid, "--out", out]
+        for flag, v in (("--participants", args.participants), ("--strides", args.strides),
+                        ("--chunk-rows", args.chunk_rows)):
+            if v is not None:
+                cmd += [flag, str(v)]
+        raise Interrupted(f"sweeps already run are kept in {out}/sweeps; resume with: "
+                          f"{shlex.join(cmd)}") from None
+    s = claims.summary(table, [c for c in table.columns[1:table.columns.get_loc("figure")]])
+    for k in ("everywhere", "in part", "nowhere", "no data"):
+        print(f"agrees {k} ({len(s[k])}): " + ("; ".join(s[k]) or "none"))
+    print(f"wrote {out}/claims.csv, claims.md and {len(figs)} heat maps")
 
 
 def parse_theories(text) -> list:
@@ -353,6 +408,13 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return action.help if action.default is None else super()._get_help_string(action)
 
 
+VARY_HELP = ("draw a parameter per participant (repeatable): lognormal:CV (mean at the "
+             "nominal value), normal:SD or normal:PCT%% (unbounded parameters only), "
+             "truncnormal:SD[:LO:HI] (truncated to the parameter's range), uniform:LO:HI, "
+             "or none; e.g. learning_rate=lognormal:0.25 (replaces the release's learning-rate "
+             "spread); recorded as a column named after the parameter")
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="locad", formatter_class=_Help,
                                  description="LocAd locomotor adaptation simulator")
@@ -387,6 +449,7 @@ def parser() -> argparse.ArgumentParser:
                    help="change a parameter (e.g. learning_rate=2e-4); repeatable; the "
                         "settable NAMEs, with defaults and ranges, are listed by `locad params`")
     r.add_argument("--out", help="output folder (default: runs/<experiment>-<timestamp>)")
+    r.add_argument("--vary", action="append", metavar="NAME=DIST", help=VARY_HELP)
     sw = command("sweep", cmd_sweep, "run (or resume) a parameter sweep from a TOML spec",
                  parents=[jax_opts])
     sw.add_argument("spec", help="a shipped sweep by name (feedback-gains, learning-rate, "
@@ -399,6 +462,20 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--participants", type=int, default=16, help="participants per group")
     rp.add_argument("--seed", type=int, default=0, help="seed of the participants' noise")
     rp.add_argument("--out", help="output folder (default: runs/report-<timestamp>)")
+    rp.add_argument("--vary", action="append", metavar="NAME=DIST",
+                    help=VARY_HELP.replace("(repeatable)", "in every group (repeatable)"))
+    cl = command("claims", cmd_claims, "claims atlas: every Table S1 and phenomena claim over "
+                 "a grid of settings (claims.csv, a heat map per claim)", parents=[jax_opts])
+    cl.add_argument("--grid", default="claims-coarse", help="a grid spec (TOML) or a shipped "
+                    "one by name (sweeps/claims_coarse.toml: 8 points, 8 participants)")
+    cl.add_argument("--out", help="output folder (default: runs/claims-<timestamp>)")
+    cl.add_argument("--participants", type=int, help="participants per group and point "
+                    "(default: the grid spec's)")
+    cl.add_argument("--strides", type=int, help="cap on every experiment's strides (default: "
+                    "the experiments' own); claims whose phases are not reached get "
+                    "'insufficient data'")
+    cl.add_argument("--chunk-rows", type=int, help="rows per sweep chunk (default: from the "
+                    "memory budget); the numbers do not depend on it")
     cp = command("compare", cmd_compare, "run one protocol under each theory (energy, "
                  "symmetry, ...): compare.csv and one figure", parents=[jax_opts])
     cp.add_argument("experiment", help="a name or release alias (see `locad experiments`) or "

@@ -40,9 +40,12 @@ class Experiment(NamedTuple):
         inter-participant variability).
       config: static :class:`~locad_jax.config.Config` changes (components
         such as ``objective``; switches), e.g. ``{"objective": "energy"}``.
-      varied: parameters drawn per participant, ``{name: (lo, hi)}``
-        uniform on [lo, hi) from the participant's key (e.g. a device's
-        initial phase spread over the cycle).
+      varied: parameters drawn per participant from the participant's key:
+        ``{name: (lo, hi)}`` uniform on [lo, hi) (e.g. a device's initial
+        phase spread over the cycle), or ``{name: Dist}`` a distribution
+        around the nominal value (:mod:`locad_jax.variability`:
+        ``lognormal:0.25``, ``truncnormal:...``); a distribution of
+        ``learning_rate`` replaces ``learning_rate_spread``.
       records: per-stride records beyond the table's own that this
         experiment's columns need (see :data:`locad_jax.table.EXTRA_COLUMNS`).
     """
@@ -76,19 +79,55 @@ class Experiment(NamedTuple):
         import jax
         import jax.numpy as jnp
 
+        from . import variability as va
+
         params = self.params(**overrides)
-        if self.learning_rate_spread:
+        dists = {k: v for k, v in self.varied.items() if isinstance(v, va.Dist)}
+        if self.learning_rate_spread and "learning_rate" not in dists:
             z = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1_000_001)))(keys)
             params = params._replace(
                 learning_rate=jnp.asarray(params.learning_rate) * (1.0 + self.learning_rate_spread * z))
         from .params import replace_params
 
-        for j, (name, (lo, hi)) in enumerate(sorted(self.varied.items())):
+        legacy = sorted((k, v) for k, v in self.varied.items() if k not in dists)
+        for j, (name, (lo, hi)) in enumerate(legacy):
             u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 1_000_003 + j)))(keys)
             params = replace_params(params, **{name: lo + (hi - lo) * u})
+        if dists:
+            from .params import flat_params
+
+            nominal = flat_params(params)
+            for name, dist in sorted(dists.items()):
+                va.validate(name, dist, nominal[name])
+                params = replace_params(params, **{name: va.draw(keys, name, dist, nominal[name])})
         belt_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1_000_002))(keys)
         schedule = pr.schedules(self.protocol, belt_keys)
         return params, schedule
+
+    @property
+    def varied_names(self) -> tuple:
+        """Parameters drawn per participant (recorded as table columns): ``varied``'s
+        and ``learning_rate`` under a learning-rate spread."""
+        names = set(self.varied) | ({"learning_rate"} if self.learning_rate_spread else set())
+        return tuple(sorted(names))
+
+    def with_vary(self, dists: dict) -> Experiment:
+        """This experiment with parameter distributions ``{name: Dist or text}`` added
+        (:mod:`locad_jax.variability`); one of ``learning_rate`` replaces the
+        learning-rate spread, and ``none`` removes a parameter's variation."""
+        from . import variability as va
+
+        varied = dict(self.varied)
+        spread = self.learning_rate_spread
+        for name, d in dists.items():
+            va.check_name(name)
+            d = va.parse(name, d)
+            varied.pop(name, None)
+            if name == "learning_rate":
+                spread = 0.0
+            if not d.none:
+                varied[name] = d
+        return self._replace(varied=varied, learning_rate_spread=spread)
 
     def to_dict(self) -> dict:
         """Everything that defines the experiment, JSON-ready (see :meth:`from_dict`)."""
@@ -97,7 +136,8 @@ class Experiment(NamedTuple):
                 "description": self.description, "n_strides": self.n_strides,
                 "settings": {k: _plain(v) for k, v in self.settings.items()},
                 "learning_rate_spread": self.learning_rate_spread, "config": _plain(self.config),
-                "varied": {k: list(v) for k, v in self.varied.items()},
+                "varied": {k: v.text if hasattr(v, "kind") else list(v)
+                           for k, v in self.varied.items()},
                 "records": list(self.records),
                 "protocol": {"phases": [ph._asdict() for ph in p.phases], "ramp_s": p.ramp_s,
                              "leg_length": p.leg_length, "speeds_in": p.speeds_in,
@@ -115,7 +155,10 @@ class Experiment(NamedTuple):
         settings = {k: np.asarray(v, float).tolist() if isinstance(v, list) else float(v)
                     for k, v in d["settings"].items()}
         config = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("config", {}).items()}
-        varied = {k: (float(lo), float(hi)) for k, (lo, hi) in d.get("varied", {}).items()}
+        from . import variability as va
+
+        varied = {k: va.parse(k, v) if isinstance(v, str) else (float(v[0]), float(v[1]))
+                  for k, v in d.get("varied", {}).items()}
         return cls(d["name"], d["alias"], d["figure"], d["description"], protocol,
                    int(d["n_strides"]), settings, float(d["learning_rate_spread"]), config,
                    varied, tuple(d.get("records", ())))
@@ -444,6 +487,8 @@ def load_toml(path) -> Experiment:
         ramp_s = 10
         speeds_in = "m/s"            # or "nondim" (default)
         learning_rate_spread = 0.0
+        [vary]                       # per-participant distributions (locad_jax.variability)
+        learning_rate = "lognormal:0.25"
         [config]                     # static switches (locad_jax.Config fields)
         objective = "energy"
         [settings]                   # Params names (`locad params`)
@@ -467,7 +512,7 @@ def load_toml(path) -> Experiment:
 
     d = read_toml(path)
     known = {"name", "description", "figure", "strides", "ramp_s", "speeds_in", "leg_length",
-             "learning_rate_spread", "settings", "phase", "config"}
+             "learning_rate_spread", "settings", "phase", "config", "vary"}
     unknown = set(d) - known
     if unknown:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(known)}")
@@ -519,13 +564,31 @@ def load_toml(path) -> Experiment:
                      number(path, "strides", d["strides"], integer=True, minimum=1), settings,
                      number(path, "learning_rate_spread", d.get("learning_rate_spread", 0.0),
                             minimum=0), config)
+    if not isinstance(d.get("vary", {}), dict):
+        raise ValueError(f"{path}: vary: give a [vary] table of NAME = \"DIST\"")
     try:
         protocol.knots()
         validate_params(exp.params())
     except ValueError as err:
         raise ValueError(f"{path}: [settings] {err}" if "parameter" in str(err)
                          else f"{path}: {err}") from None
+    try:
+        exp = exp.with_vary(d.get("vary", {}))
+        _validate_vary(exp)
+    except ValueError as err:
+        raise ValueError(f"{path}: [vary] {err}") from None
     return exp
+
+
+def _validate_vary(exp: Experiment, **overrides) -> None:
+    """Check the experiment's distributions against the ranges at its nominal values."""
+    from . import variability as va
+    from .params import flat_params
+
+    nominal = flat_params(exp.params(**overrides))
+    for name, d in exp.varied.items():
+        if isinstance(d, va.Dist):
+            va.validate(name, d, nominal[name])
 
 
 def markdown_table() -> str:
@@ -544,8 +607,8 @@ def markdown_table() -> str:
         if e.learning_rate_spread:
             sets["learning_rate_spread"] = e.learning_rate_spread
         sets.update({f"config {k}": v for k, v in e.config.items()})
-        sets.update({f"{k} per participant": f"uniform [{lo:g}, {hi:g})"
-                     for k, (lo, hi) in e.varied.items()})
+        sets.update({f"{k} per participant": f"uniform [{v[0]:g}, {v[1]:g})"
+                     if isinstance(v, tuple) else v.text for k, v in e.varied.items()})
         if e.protocol.noise is not None:
             sets["belt noise"] = f"{e.protocol.noise.sd_mps} m/s every {e.protocol.noise.dt_s} s"
         s = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}: {v}" for k, v in sets.items())

@@ -37,11 +37,33 @@ class PopulationRun(NamedTuple):
     fallen: np.ndarray
     fall_stride: np.ndarray
     wall_s: float
+    varied: tuple = ()
 
     def table(self, protocol=None):
-        """The per-stride table (:func:`locad_jax.table.population_table`) of this run."""
-        return population_table(self.records, self.strides, protocol,
-                                C.LEG_LENGTH if protocol is None else protocol.leg_length)
+        """The per-stride table (:func:`locad_jax.table.population_table`) of this run,
+        with a column per parameter drawn per participant (``varied``, named after
+        the parameter, dotted names kept: ``learning_rate``, ``exo_periodic.phase``)."""
+        df = population_table(self.records, self.strides, protocol,
+                              C.LEG_LENGTH if protocol is None else protocol.leg_length)
+        return add_varied_columns(df, self.params, self.varied)
+
+
+def add_varied_columns(df, params: Params, names, rows=None):
+    """``df`` with a column per name: row r's value of that parameter (``params``'s
+    leaf, (R,) or scalar), inserted after ``participant``. ``rows`` maps the table's
+    ``participant`` to the row of ``params`` (default: the participant index)."""
+    from .params import flat_params
+
+    flat = flat_params(params)
+    idx = df["participant"].to_numpy() if rows is None else rows
+    at = list(df.columns).index("participant") + 1
+    for name in reversed(sorted(names)):
+        v = np.asarray(flat[name], np.float64)
+        vals = np.full(len(df), float(v)) if v.ndim == 0 else v[idx]
+        if name in df.columns:
+            df = df.drop(columns=[name])
+        df.insert(at, name, vals)
+    return df
 
 
 def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
@@ -154,5 +176,6 @@ def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None
     keys = participant_keys(seed, participants, start=first)
     params, schedule = exp.population(keys, **(overrides or {}))
     record = tuple(record) + tuple(r for r in exp.records if r not in record)
-    return run_population(keys, params, schedule, n_strides or exp.n_strides, record,
-                          progress=progress, config=exp.config)
+    res = run_population(keys, params, schedule, n_strides or exp.n_strides, record,
+                         progress=progress, config=exp.config)
+    return res._replace(varied=exp.varied_names)

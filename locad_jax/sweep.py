@@ -11,6 +11,10 @@ A sweep spec (TOML; shipped ones are in ``sweeps/``)::
     [grid]                    # the product of these lists ...
     learning_rate = [4e-5, 1.2e-4, 2.4e-4]
     # ... or a list of points:  [[point]]  learning_rate = 1e-4  memory_rate = 0.02
+    # "vary.learning_rate" = [0, 0.25]  # a grid of distributions: a number is a
+    #                           # log-normal CV (0: none), or text "truncnormal:10%"
+    [vary]                    # optional: per-participant distributions at every point
+    learning_rate = "lognormal:0.25"      # (locad_jax.variability)
 
 Every (point, participant) pair is one row of a population; rows run in
 chunks sized to the memory budget. A chunk is a self-contained unit of work
@@ -44,7 +48,9 @@ from .table import TABLE_RECORDS, column_metadata
 #: Sweepable names: every scalar traced parameter, plus the belt-noise size (m/s).
 SWEEPABLE = tuple(n for n, leaf in specs().items() if leaf.spec.shape == ()) + ("belt_noise_sd",)
 SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
-             "memory_budget_mb", "grid", "point", "name", "description"}
+             "memory_budget_mb", "grid", "point", "name", "description", "vary"}
+#: Prefix of a grid key that sets a per-participant distribution (``vary.learning_rate``).
+VARY = "vary."
 
 
 def load_spec(path) -> dict:
@@ -58,7 +64,9 @@ def load_spec(path) -> dict:
     if unknown:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(SPEC_KEYS)}")
     if "experiment" not in spec:
-        raise ValueError(f"{path}: missing 'experiment'")
+        raise ValueError(f"{path}: missing 'experiment'" + (
+            " (a claims grid? run it with `locad claims --grid`)" if "claims" in str(path)
+            else ""))
     exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(path)))
     if ("grid" in spec) == ("point" in spec):
         raise ValueError(f"{path}: give exactly one of [grid] or [[point]]")
@@ -71,8 +79,23 @@ def load_spec(path) -> dict:
         points = [dict(p) for p in spec["point"]]
     if not points:
         raise ValueError(f"{path}: the sweep has no points")
+    from . import variability as va
+
+    if not isinstance(spec.get("vary", {}), dict):
+        raise ValueError(f"{path}: vary: give a [vary] table of NAME = \"DIST\"")
+    try:
+        exp = exp.with_vary(spec.get("vary", {}))
+    except ValueError as err:
+        raise ValueError(f"{path}: [vary] {err}") from None
     for p in points:
         for k, v in p.items():
+            if k.startswith(VARY):
+                try:
+                    va.check_name(k[len(VARY):], "sweep parameter")
+                    va.parse(k[len(VARY):], v)
+                except ValueError as err:
+                    raise ValueError(f"{path}: {err}") from None
+                continue
             if k not in SWEEPABLE:
                 raise ValueError(f"{path}: unknown sweep parameter {k!r}; "
                                  f"known: {', '.join(SWEEPABLE)}")
@@ -80,6 +103,7 @@ def load_spec(path) -> dict:
         plain = _plain(p)
         try:
             validate_params(replace_params(exp.params(), **plain))
+            experiments._validate_vary(_point_exp(exp, p), **plain)
         except ValueError as err:
             raise ValueError(f"{path}: sweep point {p}: {err}") from None
         if "belt_noise_sd" in p:
@@ -110,14 +134,26 @@ def rows_per_chunk(n_records: int, budget_mb: float) -> int:
 
 
 def _plain(point) -> dict:
-    """A point's parameter changes (without ``belt_noise_sd``, which is the protocol's)."""
-    return {k: v for k, v in point.items() if k != "belt_noise_sd"}
+    """A point's parameter changes (without ``belt_noise_sd``, which is the protocol's,
+    and the ``vary.*`` distributions)."""
+    return {k: v for k, v in point.items() if k != "belt_noise_sd" and not k.startswith(VARY)}
+
+
+def _point_exp(exp, point):
+    """The experiment with the point's ``vary.*`` distributions."""
+    return exp.with_vary({k[len(VARY):]: v for k, v in point.items() if k.startswith(VARY)})
+
+
+def _spec_exp(spec, spec_path):
+    """The spec's experiment with its ``[vary]`` distributions."""
+    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(spec_path)))
+    return exp.with_vary(spec.get("vary", {}))
 
 
 def _point_params(exp, keys, point):
     """Parameters (with the experiment's per-participant draws) and schedule of one point."""
     plain = _plain(point)
-    params, schedule = exp.population(keys, **plain)
+    params, schedule = _point_exp(exp, point).population(keys, **plain)
     if "belt_noise_sd" in point:
         if exp.protocol.noise is None:
             raise ValueError(f"belt_noise_sd: experiment {exp.name!r} has no belt noise")
@@ -164,7 +200,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
                                    or chunk_rows < 1):
         raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
     spec = load_spec(spec_path)
-    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(spec_path)))
+    exp = _spec_exp(spec, spec_path)
     n_strides = int(spec.get("strides", exp.n_strides))
     P, points = spec["participants"], spec["points"]
     rows = [(g, j) for g in range(len(points)) for j in range(P)]
@@ -189,6 +225,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         "experiment": exp.name, "participants": P, "strides": n_strides, "chunk_rows": size,
         "n_chunks": len(chunks), "version": __version__, "fingerprint": fp,
         "columns_grid": sorted({k for p in points for k in p}),
+        "columns_varied": sorted({n for p in points for n in _point_exp(exp, p).varied_names}),
     })
     writing.write_json(manifest, man_path)
     keys_all = participant_keys(spec["seed"], P)
@@ -210,10 +247,18 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         row_idx = df["participant"].to_numpy()
         df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
         df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
+        varied = manifest.get("columns_varied", [])
         for name in manifest["columns_grid"]:
-            vals = np.asarray([points[g].get(name, _default(exp, name)) for g, _ in chunk], float)
-            df.insert(1, name, vals[row_idx])
-        writing.write_parquet(df, part, column_metadata(df.columns))
+            vals = [points[g].get(name, _default(exp, name)) for g, _ in chunk]
+            if any(isinstance(v, str) for v in vals):   # a distribution's text: all as text
+                vals = np.asarray([v if isinstance(v, str) else f"{v:g}" for v in vals], object)
+            else:
+                vals = np.asarray(vals, float)
+            col = f"{name}_nominal" if name in varied else name
+            df.insert(1, col, vals[row_idx])
+        if varied:
+            df = runner.add_varied_columns(df, params, varied, row_idx)
+        writing.write_parquet(df, part, column_metadata(df.columns, varied))
         manifest["chunks"][str(c)] = {"rows": len(chunk), "wall_s": time.perf_counter() - t0,
                                       "falls": int(res.fallen.sum())}
         writing.write_json(manifest, man_path)
@@ -222,6 +267,13 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
 
 
 def _default(exp, name):
+    if name.startswith(VARY):
+        from .variability import text
+
+        d = exp.varied.get(name[len(VARY):])
+        if name == VARY + "learning_rate" and d is None and exp.learning_rate_spread:
+            return f"normal spread {exp.learning_rate_spread:g}"
+        return "none" if d is None else text(d)
     if name == "belt_noise_sd":
         return exp.protocol.noise.sd_mps if exp.protocol.noise else float("nan")
     return float(np.asarray(flat_params(exp.params())[name]))

@@ -108,9 +108,22 @@ GRID_COLUMN = ("as the parameter", "sweeps only: value of this swept parameter a
                                    "(see `locad params`)")
 
 
-def column_metadata(columns) -> dict:
-    """``{column: {"unit", "description"}}`` for ``columns``; unknown ones are grid columns."""
-    return {c: dict(zip(("unit", "description"), COLUMNS.get(c, GRID_COLUMN))) for c in columns}
+#: Description of a per-participant parameter column (``--vary``, an experiment's
+#: ``varied`` or learning-rate spread): named after the parameter, dotted names kept.
+VARIED_COLUMN = ("as the parameter", "parameters drawn per participant (`--vary NAME=DIST`, "
+                                     "[vary], an experiment's varied parameters or "
+                                     "learning-rate spread): the participant's value of the "
+                                     "parameter of this name (dotted names kept, e.g. "
+                                     "`exo_periodic.phase`; see `locad params`); in a sweep "
+                                     "whose grid also sets it, the grid's value is in "
+                                     "`NAME_nominal`")
+
+
+def column_metadata(columns, varied=()) -> dict:
+    """``{column: {"unit", "description"}}`` for ``columns``; ``varied`` names the
+    per-participant parameter columns; other unknown ones are grid columns."""
+    return {c: dict(zip(("unit", "description"), COLUMNS.get(
+        c, VARIED_COLUMN if c in varied else GRID_COLUMN))) for c in columns}
 
 
 def columns_markdown() -> str:
@@ -124,6 +137,7 @@ def columns_markdown() -> str:
              "| column | unit | description |", "|---|---|---|"]
     lines += [f"| `{c}` | {u} | {d} |" for c, (u, d) in COLUMNS.items()]
     lines += ["| *grid parameter* | " + " | ".join(GRID_COLUMN) + " |"]
+    lines += ["| *varied parameter* | " + " | ".join(VARIED_COLUMN) + " |"]
     return "\n".join(lines) + "\n"
 
 

@@ -6,7 +6,7 @@
 experiments, :data:`PHENOMENA`) at every point of a grid, and writes
 ``claims.csv`` (one row per claim and point) and one heat map per claim.
 
-A grid spec is a sweep spec without ``experiment`` (``sweeps/claims_coarse.toml``
+A grid spec is a sweep spec without ``experiment`` (``sweeps/claims/claims_coarse.toml``
 is the default)::
 
     name = "claims-coarse"
@@ -94,6 +94,24 @@ PHENOMENA = [
 CLAIMS = list(ROWS) + PHENOMENA
 CSV_COLUMNS = ["claim", "figure", "paper_direction", "found_direction", "p_value", "agrees",
                "mean_a", "mean_b", "n_a", "n_b"]
+
+
+def grid_path(name: str) -> str:
+    """Path of a grid spec: a file, or a shipped grid by name (``claims-coarse``:
+    ``sweeps/claims/claims_coarse.toml``; shipped grids are apart from the sweeps,
+    which are specs of one experiment)."""
+    import importlib.resources
+
+    if os.path.isfile(name) or name.endswith(".toml"):
+        return name
+    folder = importlib.resources.files("locad_jax.sweeps") / "claims"
+    f = folder / (name.replace("-", "_") + ".toml")
+    if not f.is_file():
+        known = sorted(x.name[:-5].replace("_", "-") for x in folder.iterdir()
+                       if x.name.endswith(".toml"))
+        raise ValueError(f"unknown claims grid {name!r}: not a file, and the shipped grids are "
+                         f"{', '.join(known)}")
+    return str(f)
 
 
 def load_grid(path) -> dict:
@@ -212,7 +230,7 @@ def _evaluate(claim, tables):
 
 def run_claims(grid_path, out: str, participants: int | None = None,
                strides: int | None = None, progress: bool = False, chunk_rows=None,
-               **sweep_options) -> pd.DataFrame:
+               done_only: bool = False, **sweep_options) -> pd.DataFrame:
     """Run (or resume) the atlas; writes ``claims.csv``, ``claims.md`` and heat maps.
 
     Args:
@@ -223,10 +241,21 @@ def run_claims(grid_path, out: str, participants: int | None = None,
         experiments' own). Claims whose phases are not reached are
         "insufficient data".
       chunk_rows, sweep_options: passed to :func:`locad_jax.sweep.run_sweep`.
+      done_only: simulate nothing; evaluate only the claims whose experiments'
+        sweeps in ``out`` are complete (an atlas still running or interrupted).
+
+    Returns:
+      ``(claims table, heat-map paths)``.
     """
     spec = load_grid(grid_path)
     claims = select(spec)
     specs = sweep_specs(spec, claims, participants, strides)
+    if done_only:
+        done = {n for n in specs if _complete(os.path.join(out, "sweeps", n), specs[n][0])}
+        claims = [c for c in claims if {c.a.experiment, c.b.experiment} <= done]
+        if not claims:
+            raise ValueError(f"{out}: no claim has all its sweeps complete yet")
+        specs = {n: v for n, v in specs.items() if n in done}
     os.makedirs(os.path.join(out, "sweeps"), exist_ok=True)
     grid_points = next(iter(specs.values()))[1]
     grid_cols = list(dict.fromkeys(k for p in grid_points for k in p))
@@ -253,6 +282,18 @@ def run_claims(grid_path, out: str, participants: int | None = None,
     writing.write_text(markdown(table, grid_cols, spec, specs, grid_path), os.path.join(out,
                                                                                       "claims.md"))
     return table, figs
+
+
+def _complete(folder, spec) -> bool:
+    """Whether the sweep in ``folder`` has every chunk written (and is of this spec)."""
+    man = os.path.join(folder, "manifest.json")
+    if not os.path.exists(man):
+        return False
+    with open(man) as f:
+        m = json.load(f)
+    return (len(m.get("chunks", {})) == m.get("n_chunks", -1)
+            and m.get("participants") == spec["participants"]
+            and len(m.get("points", [])) == len(spec["point"]))
 
 
 def _missing(k):

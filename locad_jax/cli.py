@@ -278,10 +278,9 @@ def cmd_claims(args):
     _positive("--participants", args.participants)
     _positive("--strides", args.strides)
     _positive("--chunk-rows", args.chunk_rows)
-    from . import sweeps
     from .analysis import claims
 
-    grid = sweeps.path(args.grid)
+    grid = claims.grid_path(args.grid)
     spec = claims.load_grid(grid)
     if (args.participants or spec.get("participants", 8)) < 3:
         raise ValueError("--participants: a t-test needs at least 3 per group")
@@ -290,7 +289,8 @@ def cmd_claims(args):
     compile_cache(args)
     try:
         table, figs = claims.run_claims(grid, out, args.participants, args.strides,
-                                        progress=not args.quiet, chunk_rows=args.chunk_rows)
+                                        progress=not args.quiet, chunk_rows=args.chunk_rows,
+                                        done_only=args.done_only)
     except KeyboardInterrupt:
         cmd = ["locad", "claims", "--grid", grid, "--out", out]
         for flag, v in (("--participants", args.participants), ("--strides", args.strides),
@@ -467,7 +467,7 @@ def parser() -> argparse.ArgumentParser:
     cl = command("claims", cmd_claims, "claims atlas: every Table S1 and phenomena claim over "
                  "a grid of settings (claims.csv, a heat map per claim)", parents=[jax_opts])
     cl.add_argument("--grid", default="claims-coarse", help="a grid spec (TOML) or a shipped "
-                    "one by name (sweeps/claims_coarse.toml: 8 points, 8 participants)")
+                    "one by name (sweeps/claims/claims_coarse.toml: 8 points, 8 participants)")
     cl.add_argument("--out", help="output folder (default: runs/claims-<timestamp>)")
     cl.add_argument("--participants", type=int, help="participants per group and point "
                     "(default: the grid spec's)")
@@ -476,6 +476,8 @@ def parser() -> argparse.ArgumentParser:
                     "'insufficient data'")
     cl.add_argument("--chunk-rows", type=int, help="rows per sweep chunk (default: from the "
                     "memory budget); the numbers do not depend on it")
+    cl.add_argument("--done-only", action="store_true", help="simulate nothing: evaluate the "
+                    "claims whose sweeps in --out are complete (an atlas still running)")
     cp = command("compare", cmd_compare, "run one protocol under each theory (energy, "
                  "symmetry, ...): compare.csv and one figure", parents=[jax_opts])
     cp.add_argument("experiment", help="a name or release alias (see `locad experiments`) or "

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import cli, sweep, sweeps
+from locad_jax import cli, sweep
 from locad_jax.analysis import claims, report
 
 GRID = """
@@ -31,7 +31,7 @@ def test_claims_cover_table_s1_and_the_phenomena():
 
 
 def test_default_grid_and_errors(tmp_path):
-    spec = claims.load_grid(sweeps.path("claims-coarse"))
+    spec = claims.load_grid(claims.grid_path("claims-coarse"))
     specs = claims.sweep_specs(spec, claims.select(spec))
     assert len(specs) == 18                                  # every group of every claim
     s, points = specs["interference-tatbta"]
@@ -134,6 +134,9 @@ def test_command_errors_before_running(tmp_path, capsys):
     assert "at least 3" in capsys.readouterr().err
     assert cli.main(["claims", "--grid", "no-such-grid", "--out", str(tmp_path / "o")]) == 2
     assert not (tmp_path / "o").exists()
+    assert cli.main(["claims", "--grid", str(p), "--done-only", "--out",
+                     str(tmp_path / "o")]) == 2
+    assert "no claim has all its sweeps complete" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -161,4 +164,7 @@ def test_tiny_atlas_end_to_end_and_resume(tmp_path, capsys):
     before = man.read_text()
     assert cli.main(["claims", "--grid", str(p), "--out", str(out), "--quiet"]) == 0
     assert man.read_text() == before
+    pd.testing.assert_frame_equal(table, pd.read_csv(out / "claims.csv"))
+    assert cli.main(["claims", "--grid", str(p), "--out", str(out), "--quiet",
+                     "--done-only"]) == 0
     pd.testing.assert_frame_equal(table, pd.read_csv(out / "claims.csv"))

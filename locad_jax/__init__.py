@@ -35,6 +35,9 @@ _PUBLIC = {
     "SimResult": "simulation", "init_population_carry": "simulation",
     "participant_keys": "simulation", "simulate": "simulation",
     "simulate_population": "simulation", "simulate_population_traced": "simulation",
+    "Gait": "gait", "floquet_multipliers": "gait", "gain_scaling_curve": "gait",
+    "internal_model_at_gait": "gait", "periodic_gait": "gait", "stride_map": "gait",
+    "true_gradient": "gait",
     "Carry": "strides", "init_carry": "strides", "stride": "strides", "walk": "strides",
     "Environment": "walker", "StepOut": "walker", "step": "walker",
 }

@@ -14,10 +14,10 @@ classic split belt's adaptation is ``(-0.5, -0.25)``.
   the input; the unknowns are the other four entries, the learner's
   ``x = s[1:] = (omega, y, S, v_sw)``. A split-belt gait is period-2 in steps
   but period-1 in strides, so one stride is the period. Solved by a fixed
-  number of Newton iterations (``lax.fori_loop``: jit/vmap friendly) inside
-  :func:`jax.lax.custom_root`, whose derivative is the implicit function
+  number of Newton iterations (``lax.fori_loop``: jit/vmap friendly) with a
+  :func:`jax.custom_jvp` whose derivative is the implicit function
   theorem's ``dx*/dq = (I - M_x)^-1 M_q`` (no differentiation through the
-  iterations), in forward and reverse mode.
+  iterations; forward mode tested, reverse mode by transposition, untested).
 * :func:`floquet_multipliers`: eigenvalues of ``M_x = dx'/dx`` at the fixed
   point; :func:`gain_scaling_curve` their largest modulus against
   ``Params.gain_scaling`` (the paper's Fig. 3 stability curve).
@@ -37,6 +37,7 @@ resolved here with concrete ``params`` (pass a resolved one when
 differentiating with respect to a device's parameter group).
 """
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -271,8 +272,10 @@ def periodic_gait(p, v_belts=None, params: Params = Params(), config: Config = C
     (the gait of a split belt is far from the tied one: S ~ -14), then
     ``iterations`` plain Newton iterations follow; all in one ``lax.fori_loop``.
     Its derivatives in ``p``, ``v_belts`` and ``params`` follow the implicit
-    function theorem (:func:`jax.lax.custom_root`: ``dx* = (I - M_x)^-1 dM``),
-    in forward and reverse mode; the iterations are not differentiated.
+    function theorem (a :func:`jax.custom_jvp`: ``dx* = (I - M_x)^-1 dM`` with
+    ``M_x`` from the loop's last evaluation and ``dM`` one jitted stride's jvp);
+    the iterations are not differentiated. Its primal is the compiled loop of
+    :func:`gait_linearization`.
 
     Args:
       p: (8,) controller; v_belts: (2,) belt speeds (non-dimensional), or ``schedule``
@@ -289,26 +292,32 @@ def periodic_gait(p, v_belts=None, params: Params = Params(), config: Config = C
     """
     x0, p, schedule, params, config, t, cont, p0, v0 = _prepare(
         p, v_belts, params, config, t, schedule, initial, iterations, continuation)
-    if _is_concrete((x0, p, schedule, params, t)):     # nothing to differentiate: no custom_root
-        x, res, _ = _newton_jit(x0, p, schedule, params, config, t, iterations, cont, p0, v0)
-        return Gait(jnp.concatenate([jnp.zeros(1, x.dtype), x]), res, res < TOLERANCE)
+    x, res = _gait_x(config, iterations, cont, x0, p, schedule, params, t, p0, v0)
+    return Gait(jnp.concatenate([jnp.zeros(1, x.dtype), x]), res, res < TOLERANCE)
 
-    def residual(x):
-        return _x_map(x, p, schedule, params, config, t)[0] - x
 
-    def solve(_, x):
-        x, res, _ = _newton_jit(jax.lax.stop_gradient(x), jax.lax.stop_gradient(p),
-                            jax.lax.stop_gradient(schedule), jax.lax.stop_gradient(params),
-                            config, jax.lax.stop_gradient(t), iterations, cont,
-                            jax.lax.stop_gradient(p0), jax.lax.stop_gradient(v0))
-        return x, res
+_x_map_jit = jax.jit(_x_map, static_argnames=("config",))
 
-    def tangent_solve(g, y):
-        return jnp.linalg.solve(jax.jacfwd(g)(y), y)
 
-    x, res = jax.lax.custom_root(residual, x0, solve, tangent_solve, has_aux=True)
-    state = jnp.concatenate([jnp.zeros(1, x.dtype), x])
-    return Gait(state, res, res < TOLERANCE)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
+def _gait_x(config, iterations, cont, x0, p, schedule, params, t, p0, v0):
+    """The gait's x (4,) and residual: the compiled Newton loop, differentiated implicitly."""
+    x, res, _ = _newton_jit(x0, p, schedule, params, config, t, iterations, cont, p0, v0)
+    return x, res
+
+
+@_gait_x.defjvp
+def _gait_x_jvp(config, iterations, cont, primals, tangents):
+    """Implicit function theorem: ``dx* = (I - M_x)^-1 (dM/dq dq)`` at the gait, for every
+    input q but the guesses (one jitted stride's jvp; linear in the tangents, so reverse
+    mode transposes it)."""
+    x0, p, schedule, params, t, p0, v0 = primals
+    _, dp, dschedule, dparams, dt, _, _ = tangents
+    x, res, lin = _newton_jit(x0, p, schedule, params, config, t, iterations, cont, p0, v0)
+    _, dM = jax.jvp(lambda q, sc, pr, tt: _x_map_jit(x, q, sc, pr, config, tt)[0],
+                    (p, schedule, params, t), (dp, dschedule, dparams, dt))
+    dx = jnp.linalg.solve(jnp.eye(4) - lin.Mx, dM)
+    return (x, res), (dx, jnp.zeros_like(res))
 
 
 def jacobians(state, p, v_belts=None, params: Params = Params(), config: Config = Config(), *,

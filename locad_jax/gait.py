@@ -64,7 +64,7 @@ _CONSTANT_TIMES = np.asarray([0.0, sch.PAD_TIME])
 
 
 def constant_schedule(v_belts) -> sch.BeltSchedule:
-    """Belt speeds (2,) held constant: a two-knot :class:`BeltSchedule` (differentiable in ``v_belts``)."""
+    """Belt speeds (2,) held constant: a two-knot :class:`BeltSchedule` (differentiable)."""
     v = jnp.asarray(v_belts, dtype=jnp.float64)
     if v.shape != (2,):
         raise ValueError(f"v_belts: expected shape (2,) (belt 1, belt 2), got {v.shape}")
@@ -203,7 +203,8 @@ def _newton(x0, p, schedule, params, config, t, iterations, continuation, p0, v0
 
 
 # Jitted once per (config, iterations, continuation) and input shapes: every public function
-# below calls it, so that eager calls share one compiled Newton loop (~15-30 s on 2 cores).
+# below calls it, so that eager calls share one compiled Newton loop (110-230 s to compile on
+# the shared 2-core machine at load ~15).
 _newton_jit = jax.jit(_newton, static_argnames=("config", "iterations", "continuation"))
 
 

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from . import fastmath, schedule as sch
+from . import schedule as sch
 
 
 def _gauss(n: int):
@@ -50,17 +50,14 @@ class _Law(NamedTuple):
     on: tuple            # () float switch of each force in this segment
 
     def omega_sq(self, theta):
-        sin_c, cos_c = fastmath.sincos(self.theta_c)
-        sin_t, cos_t = fastmath.sincos(theta)
-        w2 = (self.w2_c + 2.0 * (cos_c - cos_t)
-              - 2.0 * self.a * (sin_t - sin_c))
+        w2 = (self.w2_c + 2.0 * (jnp.cos(self.theta_c) - jnp.cos(theta))
+              - 2.0 * self.a * (jnp.sin(theta) - jnp.sin(self.theta_c)))
         for f, on in zip(self.forces, self.on):
             w2 = w2 + 2.0 * on * (f.potential(theta) - f.potential(self.theta_c))
         return w2
 
     def accel(self, theta):
-        sin_t, cos_t = fastmath.sincos(theta)
-        acc = sin_t - self.a * cos_t
+        acc = jnp.sin(theta) - self.a * jnp.cos(theta)
         for f, on in zip(self.forces, self.on):
             acc = acc + on * f.torque(theta)
         return acc

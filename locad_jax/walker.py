@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from . import constants as C
-from . import fastmath, halfstep, schedule as sch
+from . import halfstep, schedule as sch
 from .controller import Controls
 
 
@@ -87,7 +87,7 @@ def step(state, controls: Controls, t0, step_odd: bool, env: Environment, nomina
     T1 = tE - t0
 
     # Push-off along the trailing leg, then heel strike on the leading leg.
-    se, ce = fastmath.sincos(theta_e)
+    ce, se = jnp.cos(theta_e), jnp.sin(theta_e)
     v_e = omega_e * jnp.stack([ce, -se])
     v_po = v_e + P * jnp.stack([se, ce])
     W_po = jnp.abs(0.5 * jnp.sum(v_po ** 2) - 0.5 * jnp.sum(v_e ** 2))

@@ -7,6 +7,7 @@ at every stride of a run through a split, including the nearly collinear
 strides just after it (the window then mixes tied and split strides).
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -29,13 +30,12 @@ def run():
     return rec, t_split
 
 
-def _direct_gradient(rec, i):
-    """Gradient of the full refit on the window of stride i (rows i-W+1 .. i)."""
-    j = np.arange(i - W + 1, i + 1)
+def _direct_gradients(rec, strides):
+    """Gradients of the full refit on the windows of ``strides`` (rows i-W+1 .. i), at once."""
+    j = np.asarray(strides)[:, None] + np.arange(-W + 1, 1)[None, :]        # (n, W)
     s, s_next = rec["state"][j], rec["state"][j + 1]
-    g, _ = learner.fit_and_gradient(jnp.asarray(s[:, 1:]), jnp.asarray(rec["p_try"][j]),
-                                    jnp.asarray(s_next[:, 1:]), jnp.asarray(rec["J"][j]), True)
-    return np.asarray(g)
+    fit = jax.jit(jax.vmap(lambda x, p, xn, J: learner.fit_and_gradient(x, p, xn, J, True)[0]))
+    return np.asarray(fit(s[..., 1:], rec["p_try"][j], s_next[..., 1:], rec["J"][j]))
 
 
 def test_moments_gradient_matches_full_refit(run):
@@ -43,16 +43,14 @@ def test_moments_gradient_matches_full_refit(run):
     assert not np.any(np.isnan(rec["J"]))
     first_split = int(np.argmax(rec["t_start"] >= t_split))
     assert W < first_split < 60          # the run covers a full tied window and the split
-    errs, after = [], []
-    for i in range(W, 108):
-        g_direct = _direct_gradient(rec, i)
-        err = np.max(np.abs(rec["grad"][i] - g_direct)) / np.max(np.abs(g_direct))
-        errs.append(err)
-        if first_split <= i < first_split + W:
-            after.append(err)
+    strides = np.arange(W, 108)
+    g_direct = _direct_gradients(rec, strides)
+    err = (np.max(np.abs(rec["grad"][strides] - g_direct), axis=1)
+           / np.max(np.abs(g_direct), axis=1))
+    after = err[(strides >= first_split) & (strides < first_split + W)]
     # Relative agreement far below the learner's noise (exploration ~ 1e-2 of p).
-    assert max(after) < 1e-6, max(after)
-    assert max(errs) < 1e-6, max(errs)
+    assert after.size == W and max(after) < 1e-6, max(after)
+    assert max(err) < 1e-6, max(err)
 
 
 def test_moments_exact_for_a_window(run):

@@ -9,6 +9,8 @@
     locad report [--participants N] [--seed S] [--out DIR]
     locad compare EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--theories A,B,...] [--out DIR]
+    locad fit OBSERVED.csv --experiment NAME --fit NAME[,NAME...] [--strides N]
+              [--seed S] [--participants-model K] [--out DIR]
 
 The command is thin: check the input and the output folder, build the
 experiment, call :mod:`runner`, write the table, run record and figure
@@ -333,6 +335,41 @@ def cmd_sweep(args):
           + ", ".join(os.path.basename(f) for f in figs))
 
 
+def cmd_fit(args):
+    for flag, v in (("--strides", args.strides), ("--participants-model", args.participants_model),
+                    ("--starts", args.starts), ("--iterations", args.iterations)):
+        _positive(flag, v)
+    from .experiments import find
+    from .fitting import load_observed, transforms
+
+    names = [n.strip() for n in args.fit.split(",")]
+    transforms(names)
+    exp = find(args.experiment)
+    observed = load_observed(args.observed)
+    out = args.out or _default_out(f"fit-{exp.name}")
+    check_out(out)
+    compile_cache(args)
+    from . import fitting
+
+    try:
+        res = fitting.fit(observed, exp, names, n_strides=args.strides, seed=args.seed,
+                          participants_model=args.participants_model, starts=args.starts,
+                          iterations=args.iterations, progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the fit; no files were written") from None
+    paths = fitting.write(res, out, {"command": ["locad", *args.argv],
+                                     "observed": os.path.abspath(args.observed)})
+    print(f"fit {exp.name}: {len(res.participants)} participants, "
+          f"{res.info['strides']} strides, K={args.participants_model}, "
+          f"{res.iterations} iterations in {res.info['wall_s']:.1f} s")
+    for n in res.names:
+        lo, hi = res.ci[n]
+        print(f"  {n}: group {res.values[n]:.4g} (95% CI {lo:.4g} .. {hi:.4g}), "
+              f"participants {', '.join(f'{v:.3g}' for v in res.participants[n])}")
+    print(f"  group loss {res.loss:.3g}, converged: {res.converged}")
+    print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
+
+
 def cmd_params(args):
     from .params import describe
 
@@ -412,6 +449,26 @@ def parser() -> argparse.ArgumentParser:
                     "all registered; docs/COMPARE.md lists them)")
     cp.add_argument("--out", help="output folder (default: runs/compare-<experiment>-"
                                   "<timestamp>)")
+    ft = command("fit", cmd_fit, "fit parameters to observed step length asymmetry "
+                 "curves, per participant and for the group: fit.json, fits.csv, fit.png",
+                 parents=[jax_opts])
+    ft.add_argument("observed", metavar="OBSERVED.csv", help="columns participant, stride "
+                    "(0-based), step_length_asymmetry; other columns are ignored, empty "
+                    "values skipped")
+    ft.add_argument("--experiment", required=True, help="the protocol and settings the "
+                    "participants walked: a name or alias (see `locad experiments`) or a "
+                    ".toml file")
+    ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
+                    help="scalar parameters to fit (see `locad params`)")
+    ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "
+                    "observed stride)")
+    ft.add_argument("--seed", type=int, default=0, help="seed of the model participants' "
+                    "noise (common random numbers)")
+    ft.add_argument("--participants-model", type=int, default=8, metavar="K",
+                    help="simulated participants averaged into the model curve")
+    ft.add_argument("--starts", type=int, default=3, help="starting points of the group fit")
+    ft.add_argument("--iterations", type=int, default=40, help="Adam iterations")
+    ft.add_argument("--out", help="output folder (default: runs/fit-<experiment>-<timestamp>)")
     return ap
 
 

@@ -162,7 +162,7 @@ def test_component_states_in_the_carry():
 # --- the layer rule and the docstring example ----------------------------------
 
 WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
-            "protocols", "reference", "bench", "measures", "theories", "compare", "pandas",
+            "fitting", "protocols", "reference", "bench", "measures", "theories", "compare", "pandas",
             "matplotlib", "tqdm"}
 _ROOT = os.path.dirname(lj.__file__)
 #: Every module of the package that is not a workflow module (new ones included).

@@ -1,0 +1,228 @@
+"""Fitting to observed curves (`locad fit`, locad_jax.fitting): the loader's checks,
+the command line, and recovery of known parameters (slow).
+
+Recovery: observed curves are simulated at known parameters with one noise seed
+(4 participants, `runner.run(...).table()`, written to CSV and read back), and
+fitted with another seed (K=4 model participants, common random numbers),
+starting away from the truth. The protocol is the classic split belt's with the
+baseline shortened to 30 s, so that the split comes at stride 36 (the classic
+protocol's comes at stride ~555) and 400 strides show the adaptation.
+"""
+
+import json
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from locad_jax import cli, experiments, fitting, protocols as pr
+
+N_STRIDES = 400
+SHORT = pr.Protocol([pr._P(30, pr.TIED, label="baseline"),
+                     pr._P(1790, pr.FAST, pr.SLOW, "adaptation")])
+
+
+def _write(tmp_path, name, df):
+    path = tmp_path / name
+    df.to_csv(path, index=False)
+    return str(path)
+
+
+def _good(n=12, participants=(0, 1)):
+    return pd.DataFrame({"participant": np.repeat(participants, n),
+                         "stride": np.tile(np.arange(n), len(participants)),
+                         "step_length_asymmetry": np.linspace(-0.1, 0.0, n * len(participants))})
+
+
+# --- The loader (fast) -----------------------------------------------------------
+
+def test_load_observed_keeps_valid_rows_and_ignores_empty_ones(tmp_path):
+    df = _good()
+    df["speed"] = 1.0                                  # optional columns are kept
+    df.loc[3, "step_length_asymmetry"] = np.nan        # an empty value: ignored
+    df = pd.concat([df, pd.DataFrame({"participant": [1], "stride": [np.nan],
+                                      "step_length_asymmetry": [0.2]})])
+    out = fitting.load_observed(_write(tmp_path, "obs.csv", df.sample(frac=1, random_state=0)))
+    assert len(out) == 23 and "speed" in out.columns
+    assert out.stride.dtype == np.int64
+    assert list(out.participant) == sorted(out.participant)
+    assert 3 not in set(out[out.participant == 0].stride)
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda d: d.drop(columns="stride"), ["'stride'", "missing"]),
+    (lambda d: d.drop(columns="step_length_asymmetry"), ["'step_length_asymmetry'", "missing"]),
+    (lambda d: d.assign(step_length_asymmetry=d.step_length_asymmetry.astype(object)
+                        .where(d.index != 5, "abc")), ["'step_length_asymmetry'", "non-numeric",
+                                                       "'abc'"]),
+    (lambda d: d.assign(stride=d.stride.astype(object).where(d.index != 2, "x")),
+     ["'stride'", "non-numeric"]),
+    (lambda d: d.assign(stride=d.stride + 0.5), ["'stride'", "integers"]),
+    (lambda d: pd.concat([d, d.iloc[[4]]]), ["'participant', 'stride'", "twice"]),
+    (lambda d: d[(d.participant == 0) | (d.stride < 5)], ["participant 1", "5 valid strides",
+                                                         f"at least {fitting.MIN_STRIDES}"]),
+])
+def test_load_observed_rejects_bad_data_naming_file_and_column(tmp_path, change, words):
+    path = _write(tmp_path, "bad.csv", change(_good()))
+    with pytest.raises(ValueError) as err:
+        fitting.load_observed(path)
+    msg = str(err.value)
+    assert path in msg
+    for w in words:
+        assert w in msg, msg
+
+
+def test_load_observed_rejects_unreadable_files(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        fitting.load_observed(str(tmp_path / "none.csv"))
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    with pytest.raises(ValueError, match="empty.csv"):
+        fitting.load_observed(str(empty))
+
+
+def test_fitted_names_are_checked_and_mapped_to_free_space():
+    trs = fitting.transforms(["learning_rate", "memory_rate", "nominal_energy"])
+    assert [t.kind for t in trs] == ["log", "logit", "identity"]
+    for t, x in zip(trs, (1.2e-4, 0.01, 0.3)):
+        assert float(t.from_free(t.to_free(x))) == pytest.approx(x, rel=1e-12)
+    with pytest.raises(ValueError, match="learnin_rate: unknown"):
+        fitting.transforms(["learnin_rate"])
+    with pytest.raises(ValueError, match="gains: only scalar"):
+        fitting.transforms(["gains"])
+    with pytest.raises(ValueError, match="twice"):
+        fitting.transforms(["learning_rate", "learning_rate"])
+
+
+def test_locad_fit_rejects_bad_input_before_simulating(tmp_path, capsys):
+    good = _write(tmp_path, "good.csv", _good())
+    bad = _write(tmp_path, "bad.csv", _good().drop(columns="step_length_asymmetry"))
+    out = str(tmp_path / "out")
+    assert cli.main(["fit", bad, "--experiment", "classic-split-belt", "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "'step_length_asymmetry' is missing" in err
+    assert cli.main(["fit", good, "--experiment", "classic-split-belt", "--fit",
+                     "learning_rate,explorat", "--out", out]) == 2
+    assert "explorat: unknown parameter" in capsys.readouterr().err
+    assert cli.main(["fit", good, "--experiment", "no-such", "--out", out]) == 2
+    assert cli.main(["fit", good, "--experiment", "classic-split-belt",
+                     "--participants-model", "0", "--out", out]) == 2
+    assert "--participants-model=0" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+# --- End to end (slow) -----------------------------------------------------------
+
+def _short(name):
+    return experiments.find(name)._replace(protocol=SHORT, n_strides=N_STRIDES,
+                                           name=f"{name}-short-baseline")
+
+
+@pytest.fixture(scope="module")
+def observed(tmp_path_factory):
+    """Observed curves of 4 participants (noise seed 0) at two settings: the
+    learning-rate-lower experiment (learning rate 4e-5) and the classic split belt's
+    defaults; written to CSV and loaded back. Also the runner's records."""
+    from locad_jax import runner
+
+    d = tmp_path_factory.mktemp("observed")
+    out = {}
+    for name in ("learning-rate-lower", "classic-split-belt"):
+        exp = _short(name)
+        res = runner.run(exp, 4, 0, N_STRIDES)
+        table = res.table(exp.protocol)
+        path = d / f"{name}.csv"
+        table[table.stride >= 20][["participant", "stride", "step_length_asymmetry",
+                                   "phase"]].to_csv(path, index=False)
+        out[name] = (exp, fitting.load_observed(str(path)), res, table)
+    return out
+
+
+@pytest.mark.slow
+def test_model_asymmetry_is_the_tables(observed):
+    _, _, res, table = observed["classic-split-belt"]
+    sla = np.asarray(fitting.model_sla(res.records)).reshape(-1)
+    np.testing.assert_allclose(sla, table.step_length_asymmetry.to_numpy(), rtol=1e-14, atol=0)
+    curve = np.asarray(fitting.population_curve(res.records))
+    np.testing.assert_allclose(curve, table.groupby("stride").step_length_asymmetry.mean(),
+                               rtol=1e-13, atol=1e-15)
+
+
+def _recover(exp, obs, names, start, iterations=30):
+    t0 = time.perf_counter()
+    res = fitting.fit(obs, exp, names, seed=1, participants_model=4, starts=2,
+                      iterations=iterations, start_values=start)
+    return res, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def lr_fit(observed):
+    exp, obs, _, _ = observed["learning-rate-lower"]
+    true = float(exp.params().learning_rate)
+    res, wall = _recover(exp, obs, ["learning_rate"], {"learning_rate": 1.5 * true})
+    return true, res, wall
+
+
+@pytest.mark.slow
+def test_recovers_the_learning_rate_within_10_percent(lr_fit):
+    true, res, wall = lr_fit
+    fitted = res.values["learning_rate"]
+    lo, hi = res.ci["learning_rate"]
+    print(f"learning rate: true {true:.4g}, fitted {fitted:.4g}, CI {lo:.4g}..{hi:.4g}, "
+          f"participants {res.participants.learning_rate.round(7).tolist()}, {wall:.0f} s")
+    assert abs(fitted / true - 1) < 0.10
+    assert lo < fitted < hi                       # participants' fits differ: a real interval
+    assert res.loss < 0.5 * min(res.info["group_initial_losses"])
+    assert len(res.participants) == 4 and res.participants.learning_rate.between(
+        0.5 * true, 2 * true).all()
+
+
+@pytest.mark.slow
+def test_recovers_learning_rate_and_exploration_jointly_within_25_percent(observed):
+    exp, obs, _, _ = observed["classic-split-belt"]
+    p = exp.params()
+    true = {"learning_rate": float(p.learning_rate), "exploration": float(p.exploration)}
+    start = {"learning_rate": 1.5 * true["learning_rate"], "exploration": true["exploration"] / 1.5}
+    res, wall = _recover(exp, obs, list(true), start)
+    print("joint:", {n: (true[n], res.values[n], res.ci[n]) for n in true}, f"{wall:.0f} s")
+    for n in true:
+        assert abs(res.values[n] / true[n] - 1) < 0.25, n
+
+
+@pytest.mark.slow
+def test_locad_fit_writes_json_table_and_figure(lr_fit, tmp_path, capsys, monkeypatch):
+    """The command's files and summary, with the recovery fit's result (the whole
+    command runs end to end in docs/DIFFERENTIABLE.md's example)."""
+    _, res, _ = lr_fit
+    obs = res.observed
+    path = _write(tmp_path, "obs.csv", obs)
+    seen = {}
+
+    def fake_fit(observed, exp, names, **kw):
+        seen.update(kw, names=names, exp=exp.name, rows=len(observed))
+        return res
+
+    monkeypatch.setattr(fitting, "fit", fake_fit)
+    out = tmp_path / "fit"
+    rc = cli.main(["fit", path, "--experiment", "learning-rate-lower", "--fit", "learning_rate",
+                   "--strides", "400", "--participants-model", "4", "--starts", "2",
+                   "--iterations", "30", "--seed", "1", "--out", str(out), "--quiet"])
+    assert rc == 0
+    assert seen["names"] == ["learning_rate"] and seen["n_strides"] == 400
+    assert seen["seed"] == 1 and seen["participants_model"] == 4 and seen["rows"] == len(obs)
+    rec = json.loads((out / "fit.json").read_text())
+    lr = rec["parameters"]["learning_rate"]
+    assert set(lr) == {"value", "ci_low", "ci_high", "participants"}
+    assert lr["value"] == res.values["learning_rate"]
+    assert set(lr["participants"]) == {"0", "1", "2", "3"}
+    assert rec["experiment"] == "learning-rate-lower-short-baseline" and rec["strides"] == 400
+    assert rec["seed"] == 1 and rec["iterations"] == 30 and "bootstrap" in rec["interval"]
+    assert "Adam" in rec["method"] and "jax" in rec["versions"] and np.isfinite(rec["loss"])
+    assert rec["command"][:2] == ["locad", "fit"]
+    fits = pd.read_csv(out / "fits.csv")
+    assert list(fits.columns) == ["participant", "learning_rate", "loss", "converged"]
+    np.testing.assert_allclose(fits.learning_rate, res.participants.learning_rate, rtol=1e-12)
+    assert 1000 < (out / "fit.png").stat().st_size < 300_000
+    assert not list(out.glob(".tmp*"))
+    assert "learning_rate: group" in capsys.readouterr().out

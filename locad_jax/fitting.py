@@ -437,7 +437,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
       iterations: Adam iterations.
       step: Adam's step size in the free space (cosine-decayed to 10%).
       tol: converged when the last 5 iterates of the kept run lie within
-        ``tol`` of the kept point in the free space (3% in log space).
+        ``tol`` of the kept point in the free space (3% in log space); never
+        with fewer than 5 iterations.
       bootstrap: bootstrap resamples of participants for the group's interval.
       start_values: parameter values to start from instead of the experiment's.
       progress: print one line per 10 iterations.
@@ -521,7 +522,7 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     zb = best_z[pick]                                                           # (U, n)
     moved = np.abs(path[-5:, pick] - zb[None]).max(axis=(0, 2))
     loss_u = best_loss[pick]
-    converged = (moved < tol) & np.isfinite(loss_u)
+    converged = (moved < tol) & np.isfinite(loss_u) & (iterations >= 5)
     values = np.stack([np.asarray(tr.from_free(zb[:, i])) for i, tr in enumerate(trs)], axis=1)
     rng = np.random.default_rng(seed)
     ci = {}

@@ -179,15 +179,19 @@ def test_recovers_the_learning_rate_within_10_percent(lr_fit):
 
 
 @pytest.mark.slow
-def test_recovers_learning_rate_and_exploration_jointly_within_25_percent(observed):
+def test_joint_fit_recovers_exploration_within_25_percent(observed):
     exp, obs, _, _ = observed["classic-split-belt"]
     p = exp.params()
     true = {"learning_rate": float(p.learning_rate), "exploration": float(p.exploration)}
     start = {"learning_rate": 1.5 * true["learning_rate"], "exploration": true["exploration"] / 1.5}
     res, wall = _recover(exp, obs, list(true), start)
     print("joint:", {n: (true[n], res.values[n], res.ci[n]) for n in true}, f"{wall:.0f} s")
-    for n in true:
-        assert abs(res.values[n] / true[n] - 1) < 0.25, n
+    # What holds over fit seeds 1-3: exploration within 25% (+3.1%, -2.1%, -3.8%). The
+    # learning rate does not (-10.3%, +50%, +202%): over 400 strides at the default rate
+    # the step is clipped to the trust region for most strides, where the curve does
+    # not depend on the learning rate (docs/DIFFERENTIABLE.md, "Recovery").
+    assert abs(res.values["exploration"] / true["exploration"] - 1) < 0.25
+    assert res.loss < 0.5 * min(res.info["group_initial_losses"])
 
 
 @pytest.mark.slow

@@ -24,9 +24,12 @@ __version__ = "0.2.0"
 
 #: Public name -> submodule defining it (None: the submodule itself).
 _PUBLIC = {
-    "constants": None, "devices": None, "objective": None, "sensing": None,
+    "constants": None, "devices": None, "objective": None, "sensing": None, "relax": None,
     "Config": "config", "RECORD_FIELDS": "config", "resolve": "config",
     "Controls": "controller",
+    "Gradient": "differentiable", "GradientFunction": "differentiable",
+    "gradient_function": "differentiable", "value_and_grad": "differentiable",
+    "simulate_population_checkpointed": "differentiable",
     "DelayedExoskeleton": "devices", "Exoskeleton": "devices", "NO_EXO": "devices",
     "FrequencyExoskeleton": "devices",
     "Noise": "noise",

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from . import devices as dev
-from . import explicit, memory, objective, pacing, schedule as sch, sensing
+from . import explicit, memory, objective, pacing, relax as rx, schedule as sch, sensing
 
 RECORD_FIELDS = (
     "t_start", "t_end", "context", "state", "p_good", "p_try", "J", "f_energy", "grad",
@@ -66,6 +66,8 @@ class Config:
       newton_iters: Newton iterations to locate an event.
       record: names of the per-stride records to keep (see RECORD_FIELDS).
       record_every: keep every k-th stride (strides 0, k, 2k, ...; 0-based).
+      relax: temperature of the smooth relaxations of the hard switches
+        (:mod:`locad_jax.relax`; >= 0, 0 = exact, the release).
     """
 
     n_strides: int = 300
@@ -86,6 +88,7 @@ class Config:
     newton_iters: int = 3
     record: tuple = RECORD_FIELDS
     record_every: int = 1
+    relax: float = 0.0
 
     def __post_init__(self):
         def bad(field, why):
@@ -125,6 +128,7 @@ class Config:
         unknown = [r for r in self.record if r not in RECORD_FIELDS]
         if unknown:
             bad("record", f"unknown field {unknown[0]!r}; known: {', '.join(RECORD_FIELDS)}")
+        object.__setattr__(self, "relax", rx.validate(self.relax))
         if not isinstance(self.record_every, int) or not 1 <= self.record_every <= self.n_strides:
             bad("record_every", f"must be an integer in [1, n_strides={self.n_strides}]")
 

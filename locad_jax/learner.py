@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import safe
+from . import relax as rx, safe
 
 #: Entries of the state used by the internal models: s without theta.
 STATE_DIMS = 4
@@ -137,17 +137,22 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, 
     return asymptotic_gradient(A, B, F, G, internal_model), res[nx]
 
 
-def gradient_step(g, learning_rate, radius):
-    """``-alpha g``, rescaled to length ``radius`` if longer (trust region)."""
+def gradient_step(g, learning_rate, radius, relax: float = 0.0):
+    """``-alpha g``, rescaled to length ``radius`` if longer (trust region).
+
+    ``relax`` > 0: the smooth clip :func:`locad_jax.relax.clip_factor`.
+    """
     dg = -learning_rate * g
     norm = safe.norm(dg)
+    if relax:
+        return dg * rx.clip_factor(norm, radius, relax)
     return dg * jnp.where(norm > radius, safe.divide(radius, norm), 1.0)
 
 
-def propose(state: LearnerState, params):
+def propose(state: LearnerState, params, relax: float = 0.0):
     """Steps 1-2: the gradient step with its trust region ``r = rho sigma sqrt(8)``: (8,)."""
     radius = params.trust_region * params.exploration * math.sqrt(N_CONTROLS)
-    return gradient_step(state.g, params.learning_rate, radius)
+    return gradient_step(state.g, params.learning_rate, radius, relax)
 
 
 def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
@@ -172,5 +177,12 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     g_fit, resid = fit_and_gradient(win.x, win.p, win.x_next, win.J, config.internal_model,
                                     full, pos)
     if config.prediction_error_gate:
-        g_fit = jnp.where(jnp.abs(resid) > params.prediction_error_threshold, 0.0, g_fit)
+        thr = params.prediction_error_threshold
+        if config.relax:   # smooth gate on the scale of the threshold (an infinite one: open)
+            fin = jnp.isfinite(thr) & (thr > 0)
+            thr_s = jnp.where(fin, thr, 1.0)
+            keep = rx.step(thr_s - jnp.abs(resid), config.relax, thr_s)
+            g_fit = g_fit * jnp.where(fin, keep, jnp.where(thr > 0, 1.0, 0.0))
+        else:
+            g_fit = jnp.where(jnp.abs(resid) > thr, 0.0, g_fit)
     return LearnerState(jnp.where(full, g_fit, state.g), win), resid

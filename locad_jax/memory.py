@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import constants as C
-from . import safe, schedule as sch, swing
+from . import relax as rx, safe, schedule as sch, swing
 
 FD_STEP = 1e-4
 
@@ -81,12 +81,13 @@ def recall(M, e, c, p_default, J0, anchor=C.CONTEXT_ANCHOR):
 
 
 def use(state: MemoryState, p_good, g, p_default, params, last_J=None,
-        anchor=C.CONTEXT_ANCHOR) -> MemoryUse:
+        anchor=C.CONTEXT_ANCHOR, relax: float = 0.0) -> MemoryUse:
     """Steps 3-4: memory step ``dm = rate_eff (p_mem - p_good)`` toward the recalled controller.
 
     ``rate_eff = alpha_m ((1 + cos)/2)^power``, 0 when ``cos < 0``, ``alpha_m``
     when the cosine with ``-g`` is undefined (0/0). With ``last_J`` given
-    (energy gate), no step is taken when ``last_J < J_mem``.
+    (energy gate), no step is taken when ``last_J < J_mem``. ``relax`` > 0:
+    both switches smooth (:mod:`locad_jax.relax`).
     """
     rate, power = params.memory_rate, params.cosine_power
     pm, Jm = recall(state.M, state.e, state.c, p_default, params.nominal_energy, anchor)
@@ -94,10 +95,18 @@ def use(state: MemoryState, p_good, g, p_default, params, last_J=None,
     den = safe.norm(d) * safe.norm(g)
     defined = den > 0
     cos = safe.divide(jnp.dot(d, -g), den)
-    tuned = jnp.where(cos < 0, 0.0, rate * ((1.0 + cos) / 2.0) ** power)
+    if relax:
+        tuned = rx.step(cos, relax) * rate * ((1.0 + cos) / 2.0) ** power
+    else:
+        tuned = jnp.where(cos < 0, 0.0, rate * ((1.0 + cos) / 2.0) ** power)
     r = jnp.where(defined, tuned, rate)
     if last_J is not None:
-        r = jnp.where(last_J < Jm, 0.0, r)
+        if relax:   # last_J = inf before the first stride: the gate is open
+            ok = jnp.isfinite(last_J)
+            r = r * jnp.where(ok, rx.step(jnp.where(ok, last_J, 0.0) - Jm, relax,
+                                          rx.cost_scale(params.nominal_energy)), 1.0)
+        else:
+            r = jnp.where(last_J < Jm, 0.0, r)
     return MemoryUse(dm=r * d, p_mem=pm, J_mem=Jm, cos=cos, cos_defined=defined)
 
 
@@ -125,14 +134,20 @@ def loss_gradients(M, e, c, p_good, J, p_default, J0, exact: bool, anchor=C.CONT
 
 
 def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exact: bool,
-         anchor=C.CONTEXT_ANCHOR):
+         anchor=C.CONTEXT_ANCHOR, relax: float = 0.0):
     """Step 12: memory formation after stride ``i`` (only if ``i >= 1`` and the stride
     was better than remembered, ``J < J_mem``, or the memory pointed away, ``cos < 0``).
+    ``relax`` > 0: both comparisons smooth, joined by a soft or (:mod:`locad_jax.relax`).
 
     Returns the state with new slopes (the context is unchanged).
     """
-    form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
     dM, de = loss_gradients(state.M, state.e, state.c, p_good, J, p_default,
                             params.nominal_energy, exact, anchor)
-    rate = jnp.where(form, params.memory_formation_rate, 0.0)
+    if relax:
+        better = rx.step(mu.J_mem - J, relax, rx.cost_scale(params.nominal_energy))
+        away = jnp.where(mu.cos_defined, rx.step(-mu.cos, relax), 0.0)
+        rate = jnp.where(i >= 1, rx.soft_or(better, away), 0.0) * params.memory_formation_rate
+    else:
+        form = (i >= 1) & ((J < mu.J_mem) | (mu.cos_defined & (mu.cos < 0)))
+        rate = jnp.where(form, params.memory_formation_rate, 0.0)
     return state._replace(M=state.M - rate * dM, e=state.e - rate * de)

@@ -161,11 +161,11 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     i = carry.i
     # 1-2. Exploration and the learner's gradient step.
     xi = params.exploration * z.explore
-    dg = learner.propose(carry.learner, params)
+    dg = learner.propose(carry.learner, params, config.relax)
     # 3-4. Memory use.
     ctx = memory.CONTEXTS[config.context]
     mu = memory.use(carry.memory, carry.p_good, carry.learner.g, p_default, params,
-                    carry.last_J if config.energy_gate else None, ctx.anchor)
+                    carry.last_J if config.energy_gate else None, ctx.anchor, config.relax)
     # 5. New controller and the one tried.
     p_good = carry.p_good + mu.dm + dg
     pace = None if config.pacing == "none" else pacing.REGISTRY[config.pacing]
@@ -193,7 +193,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     learn, _ = learner.update(carry.learner, i, carry.s, p_try, s_next, J, stop, params, config)
     # 12. Memory formation.
     mem = memory.form(carry.memory, mu, i, p_good, J, p_default, params,
-                      config.memory_derivative == "exact")
+                      config.memory_derivative == "exact", relax=config.relax)
     # 13. Next context, sensed at the stride's end.
     t_end = outs.t_midstance[1]
     mem = mem._replace(c=memory.sense_context(ctx.value(schedule, t_end, params), z.context, params))

@@ -1,0 +1,229 @@
+"""Relaxations of the hard switches (locad_jax.relax) and the derivative API (locad_jax.differentiable)."""
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locad_jax as lj
+from locad_jax import differentiable as D
+from locad_jax import learner, memory, relax
+from locad_jax.protocols import CLASSIC_SPLIT_BELT
+
+TEMPS = (1e-2, 1e-3, 1e-4)
+
+
+# ---------------------------------------------------------------- relaxation, per switch (fast)
+
+def _memory_inputs(seed):
+    rng = np.random.default_rng(seed)
+    return dict(M=rng.normal(0, 0.02, (8, 2)), e=rng.normal(0, 0.01, 2),
+                p_good=lj.constants.DEFAULT_P + rng.normal(0, 1e-3, 8), g=rng.normal(0, 1.0, 8),
+                last_J=0.05 + 0.01 * (seed - 2), J=lj.Params().nominal_energy + 0.002 * (seed - 2),
+                lr=1e-4 * (1 + seed))
+
+
+@functools.partial(jax.jit, static_argnames=("T", "exact"))
+def _switches(x, T, exact=False):
+    """Every relaxable switch's output at temperature T; ``exact``: the calls without ``relax``."""
+    params = lj.Params()
+    kw = {} if exact else dict(relax=T)
+    state = memory.MemoryState(x["M"], x["e"], jnp.asarray([-0.45, -0.3]))
+    p0 = jnp.asarray(lj.constants.DEFAULT_P)
+    mu = memory.use(state, x["p_good"], x["g"], p0, params, **kw)
+    mu_gate = memory.use(state, x["p_good"], x["g"], p0, params, last_J=x["last_J"], **kw)
+    formed = memory.form(state, mu, 5, x["p_good"], x["J"], p0, params, False, **kw)
+    step = learner.gradient_step(x["g"], x["lr"], 2e-4 * math.sqrt(8), *kw.values())
+    return jnp.concatenate([jnp.ravel(mu.dm), jnp.ravel(mu_gate.dm), jnp.ravel(formed.M),
+                            jnp.ravel(formed.e), jnp.ravel(step)])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_switches_converge_to_exact(seed):
+    x = _memory_inputs(seed)
+    exact = np.asarray(_switches(x, 0.0, exact=True))
+    assert np.array_equal(np.asarray(_switches(x, 0.0)), exact)     # T = 0: the release, bitwise
+    errs = [np.max(np.abs(np.asarray(_switches(x, T)) - exact)) for T in TEMPS]
+    assert errs[0] > 0                                                # relaxed is another model
+    assert errs[2] <= errs[1] <= errs[0] and errs[2] < errs[0]
+    assert errs[2] < 1e-3 * np.max(np.abs(exact))
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def _update(st, s, p, s2, params, cfg):
+    return learner.update(st, 40, s, p, s2, 0.3, False, params, cfg)
+
+
+def test_prediction_error_gate_relaxed():
+    rng = np.random.default_rng(1)
+    cfg = lj.Config(prediction_error_gate=True)
+    rows = jnp.asarray(rng.normal(0, 1e-2, (cfg.window, learner.ROW)))
+    st = learner.LearnerState(jnp.zeros(8), learner.Window(rows))
+    s, s2 = jnp.asarray(rng.normal(0, 0.1, 5)), jnp.asarray(rng.normal(0, 0.1, 5))
+    p = jnp.asarray(rng.normal(0, 0.1, 8))
+    _, resid = _update(st, s, p, s2, lj.params.as_arrays(lj.Params()), cfg)
+    for factor, want_open in ((0.99, False), (1.01, True)):    # threshold just below / above |residual|
+        params = lj.params.as_arrays(lj.Params(prediction_error_threshold=float(abs(resid)) * factor))
+        exact, _ = _update(st, s, p, s2, params, cfg)
+        assert bool(jnp.any(exact.g != 0)) == want_open
+        errs = [float(jnp.max(jnp.abs(_update(st, s, p, s2, params, cfg.replace(relax=T))[0].g
+                                      - exact.g))) for T in (1e-2, 1e-4)]
+        assert errs[1] < errs[0]
+    # An infinite threshold (the default) leaves the relaxed gate open.
+    inf = lj.params.as_arrays(lj.Params())
+    np.testing.assert_array_equal(_update(st, s, p, s2, inf, cfg.replace(relax=1e-2))[0].g,
+                                  _update(st, s, p, s2, inf, lj.Config())[0].g)
+
+
+def test_relaxed_switches_have_finite_gradients():
+    params = lj.Params()
+    x = _memory_inputs(0)
+    state = memory.MemoryState(jnp.asarray(x["M"]), jnp.asarray(x["e"]), jnp.asarray([-0.45, -0.3]))
+    p0 = jnp.asarray(lj.constants.DEFAULT_P)
+    g = jnp.asarray(x["g"])
+
+    def f(y):   # at the singular points: last_J = inf, a zero gradient step, a zero radius
+        mu = memory.use(state, x["p_good"] * y, g, p0, params, last_J=jnp.inf, relax=1e-2)
+        m = memory.form(state, mu, 5, x["p_good"], y * 0.05, p0, params, False, relax=1e-2)
+        return (jnp.sum(mu.dm) + jnp.sum(m.M) + jnp.sum(learner.gradient_step(g * 0.0 * y, 1e-4, 0.1, 1e-2))
+                + jnp.sum(learner.gradient_step(g * y, 1e-4, 0.0, 1e-2)))
+
+    assert np.isfinite(float(jax.jit(jax.grad(f))(1.0)))
+
+
+@pytest.mark.parametrize("bad", [-1e-3, float("nan"), float("inf"), "warm"])
+def test_config_relax_rejected(bad):
+    with pytest.raises(ValueError, match="relax"):
+        lj.Config(relax=bad)
+
+
+# ---------------------------------------------------------------- API input checks (fast, no compile)
+
+def _objective(result):
+    return result.records["J"][:, -1]
+
+
+def _gf(**kw):
+    args = dict(schedule=CLASSIC_SPLIT_BELT.schedule(), config=lj.Config(n_strides=20, record=("J",)))
+    args.update(kw)
+    names = args.pop("names", ["learning_rate"])
+    return D.gradient_function(_objective, names, **args)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(names=["learning_rat"]), "names"), (dict(names=[]), "names"),
+    (dict(names=["learning_rate", "learning_rate"]), "names"),
+    (dict(mode="backward"), "mode"), (dict(block=0), "block"), (dict(block=21), "block"),
+    (dict(block=True), "block"),
+    (dict(block=2.5), "block"), (dict(participants=0), "participants"),
+])
+def test_bad_input(kw, field):
+    with pytest.raises(ValueError, match=field):
+        _gf(**kw)
+
+
+def test_flattening_and_auto_mode():
+    gf = _gf(names=["gains", "body.foot_mass", "learning_rate"])
+    assert gf.labels[:2] == ("gains[0,0]", "gains[0,1]") and gf.labels[7] == "gains[1,3]"
+    assert gf.labels[8:] == ("body.foot_mass[0]", "body.foot_mass[1]", "learning_rate")
+    assert gf.mode == "reverse"                        # 11 entries > FORWARD_MAX_ENTRIES
+    back = gf.unflatten(gf.x0)
+    np.testing.assert_array_equal(back["gains"], lj.Params().gains)
+    assert back["body.foot_mass"].shape == (2,) and back["learning_rate"].shape == ()
+    assert _gf().mode == "forward" and _gf().config.devices == ()
+    # A device group being differentiated is in the computation even at magnitude 0.
+    assert _gf(names=["exo.magnitude"]).config.devices != ()
+
+
+class _ToyCarry(NamedTuple):
+    i: jnp.ndarray
+    x: jnp.ndarray
+    fallen: jnp.ndarray
+    fall_stride: jnp.ndarray
+
+
+def _toy_stride(c, z, params, schedule, p_default, config):
+    """A cheap stand-in for the stride (a nonlinear map driven by noise)."""
+    x = jnp.tanh(params * c.x + z.explore[:2]) + 0.1 * jnp.sin(c.x[::-1])
+    return c._replace(i=c.i + 1, x=x), {"x": x, "i": c.i}
+
+
+@pytest.mark.parametrize("n, block, every", [(30, 8, 1), (31, 4, 3)])
+def test_checkpointed_blocks_equal_plain_scan_in_reverse_mode(n, block, every):
+    """The block scan (checkpointed bodies, a remainder block) = a plain scan, value and jax.grad."""
+    cfg = lj.Config(n_strides=n, record_every=every)
+    noise = lj.noise.draw_many(jax.random.key(0), n)
+    c0 = _ToyCarry(jnp.asarray(0, jnp.int32), jnp.asarray([0.1, -0.2]), jnp.asarray(False),
+                   jnp.asarray(-1, jnp.int32))
+
+    def blocks(a):
+        r = D._run_blocks(None, a, None, None, c0, noise, cfg, block, step=_toy_stride)
+        return jnp.sum(r.records["x"] ** 2) + jnp.sum(r.carry.x), r
+
+    def plain(a):
+        c, recs = jax.lax.scan(lambda c, z: _toy_stride(c, z, a, None, None, cfg), c0, noise)
+        return jnp.sum(recs["x"][::every] ** 2) + jnp.sum(c.x)
+
+    a = jnp.asarray(0.9)
+    (v, r), g = jax.value_and_grad(blocks, has_aux=True)(a)
+    np.testing.assert_array_equal(np.asarray(r.records["i"]), np.arange(0, n, every))
+    np.testing.assert_array_equal(np.asarray(r.stride), np.arange(0, n, every))
+    np.testing.assert_allclose(v, plain(a), rtol=1e-14)
+    np.testing.assert_allclose(g, jax.grad(plain)(a), rtol=1e-12)
+    assert float(g) != 0.0
+
+
+# ---------------------------------------------------------------- whole runs (slow: compiles)
+
+N, P, BLOCK = 60, 2, 16           # 3 checkpointed blocks of 16 and a remainder of 12 (window: 30)
+T_GRAD = 1e-2
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    return CLASSIC_SPLIT_BELT.schedule()
+
+
+@pytest.mark.slow
+def test_forward_checkpointed_and_finite_differences_agree(schedule):
+    """Forward mode (un-checkpointed jacfwd) = JVP through the checkpointed blocks = central FD."""
+    cfg = lj.Config(n_strides=N, record=("J", "p_good"), relax=T_GRAD)
+    obj = lambda r: r.records["J"][:, -5:].mean(axis=1) + 1e3 * r.records["p_good"][:, -1, 0]  # noqa: E731
+    gf = D.gradient_function(obj, ["exploration"], schedule=schedule, config=cfg, seed=3,
+                             participants=P, mode="forward")
+    v, g = gf()
+    keys = lj.participant_keys(3, P)
+    rcfg = lj.resolve(cfg, schedule, lj.Params())
+
+    @jax.jit
+    def ckpt(lr):
+        def f(x):
+            res = D.simulate_population_checkpointed(keys, lj.Params(exploration=x), schedule,
+                                                     rcfg, block=BLOCK)
+            return jnp.mean(obj(res))
+        return jax.jvp(f, (lr,), (jnp.ones_like(lr),))
+
+    lr0 = jnp.asarray(lj.Params().exploration)
+    v_c, g_c = ckpt(lr0)
+    np.testing.assert_allclose(v_c, v, rtol=1e-12)
+    np.testing.assert_allclose(g_c, g[0], rtol=1e-9)
+    h = 1e-3 * float(lr0)
+    fd = (float(ckpt(lr0 + h)[0]) - float(ckpt(lr0 - h)[0])) / (2 * h)
+    assert float(g[0]) != 0.0
+    np.testing.assert_allclose(float(g[0]), fd, rtol=1e-4)
+
+
+@pytest.mark.slow
+def test_relaxed_run_converges_to_exact(schedule):
+    keys = lj.participant_keys(5, P)
+    cfg = lj.Config(n_strides=N, record=("p_good", "memory_M", "theta_end"))
+    runs = {T: lj.simulate_population(keys, lj.Params(), schedule, cfg.replace(relax=T))
+            for T in (0.0, 1e-3, 1e-6)}
+    errs = [max(float(np.max(np.abs(np.asarray(runs[T].records[k]) - np.asarray(runs[0.0].records[k]))))
+                for k in cfg.record) for T in (1e-3, 1e-6)]
+    assert errs[0] > 0
+    assert errs[1] < 1e-3 * errs[0]

@@ -163,7 +163,7 @@ def test_component_states_in_the_carry():
 
 WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
             "protocols", "reference", "bench", "measures", "theories", "compare", "pandas",
-            "matplotlib", "tqdm"}
+            "matplotlib", "tqdm", "bench_gradients"}
 _ROOT = os.path.dirname(lj.__file__)
 #: Every module of the package that is not a workflow module (new ones included).
 MODEL = sorted(os.path.relpath(os.path.join(d, f), _ROOT)[:-3]

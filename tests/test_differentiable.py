@@ -11,7 +11,7 @@ import pytest
 
 import locad_jax as lj
 from locad_jax import differentiable as D
-from locad_jax import learner, memory, relax
+from locad_jax import learner, memory
 from locad_jax.protocols import CLASSIC_SPLIT_BELT
 
 TEMPS = (1e-2, 1e-3, 1e-4)
@@ -188,42 +188,48 @@ def schedule():
     return CLASSIC_SPLIT_BELT.schedule()
 
 
+RUN_CFG = lj.Config(n_strides=N, record=("p_good", "memory_M", "theta_end", "J"))
+
+
+@pytest.fixture(scope="module")
+def exact_run(schedule):
+    return lj.simulate_population(lj.participant_keys(5, P), lj.Params(), schedule, RUN_CFG)
+
+
 @pytest.mark.slow
-def test_forward_checkpointed_and_finite_differences_agree(schedule):
-    """Forward mode (un-checkpointed jacfwd) = JVP through the checkpointed blocks = central FD."""
+def test_forward_mode_agrees_with_finite_differences(schedule):
+    """Forward mode on the relaxed model = central finite differences of the same objective."""
     cfg = lj.Config(n_strides=N, record=("J", "p_good"), relax=T_GRAD)
     obj = lambda r: r.records["J"][:, -5:].mean(axis=1) + 1e3 * r.records["p_good"][:, -1, 0]  # noqa: E731
     gf = D.gradient_function(obj, ["exploration"], schedule=schedule, config=cfg, seed=3,
-                             participants=P, mode="forward")
-    v, g = gf()
-    keys = lj.participant_keys(3, P)
-    rcfg = lj.resolve(cfg, schedule, lj.Params())
-
-    @jax.jit
-    def ckpt(lr):
-        def f(x):
-            res = D.simulate_population_checkpointed(keys, lj.Params(exploration=x), schedule,
-                                                     rcfg, block=BLOCK)
-            return jnp.mean(obj(res))
-        return jax.jvp(f, (lr,), (jnp.ones_like(lr),))
-
-    lr0 = jnp.asarray(lj.Params().exploration)
-    v_c, g_c = ckpt(lr0)
-    np.testing.assert_allclose(v_c, v, rtol=1e-12)
-    np.testing.assert_allclose(g_c, g[0], rtol=1e-9)
-    h = 1e-3 * float(lr0)
-    fd = (float(ckpt(lr0 + h)[0]) - float(ckpt(lr0 - h)[0])) / (2 * h)
-    assert float(g[0]) != 0.0
+                             participants=P)
+    assert gf.mode == "forward"
+    x0 = gf.x0
+    v, g = gf(x0)
+    h = 1e-3 * x0
+    fd = (float(gf(x0 + h)[0]) - float(gf(x0 - h)[0])) / (2 * h[0])
+    assert float(g[0]) != 0.0 and np.isfinite(float(v))
     np.testing.assert_allclose(float(g[0]), fd, rtol=1e-4)
 
 
 @pytest.mark.slow
-def test_relaxed_run_converges_to_exact(schedule):
-    keys = lj.participant_keys(5, P)
-    cfg = lj.Config(n_strides=N, record=("p_good", "memory_M", "theta_end"))
-    runs = {T: lj.simulate_population(keys, lj.Params(), schedule, cfg.replace(relax=T))
-            for T in (0.0, 1e-3, 1e-6)}
-    errs = [max(float(np.max(np.abs(np.asarray(runs[T].records[k]) - np.asarray(runs[0.0].records[k]))))
-                for k in cfg.record) for T in (1e-3, 1e-6)]
-    assert errs[0] > 0
-    assert errs[1] < 1e-3 * errs[0]
+def test_checkpointed_run_equals_plain_run(schedule, exact_run):
+    """The checkpointed block scan (3 blocks of 16 and a remainder of 12) = simulate_population."""
+    cfg = lj.resolve(RUN_CFG, schedule, lj.Params())
+    run = jax.jit(lambda k: D.simulate_population_checkpointed(k, lj.Params(), schedule, cfg,
+                                                               block=BLOCK))
+    res = run(lj.participant_keys(5, P))
+    for k in RUN_CFG.record:
+        np.testing.assert_allclose(np.asarray(res.records[k]), np.asarray(exact_run.records[k]),
+                                   rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(np.asarray(res.stride), np.asarray(exact_run.stride))
+
+
+@pytest.mark.slow
+def test_relaxed_run_converges_to_exact(schedule, exact_run):
+    """At a tiny temperature the whole run is the exact one (per switch, 3 temperatures: above)."""
+    soft = lj.simulate_population(lj.participant_keys(5, P), lj.Params(), schedule,
+                                  RUN_CFG.replace(relax=1e-6))
+    gap = max(float(np.max(np.abs(np.asarray(soft.records[k]) - np.asarray(exact_run.records[k]))))
+              for k in RUN_CFG.record)
+    assert gap < 1e-8

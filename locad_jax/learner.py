@@ -28,23 +28,10 @@ ROW = 17
 class Window(NamedTuple):
     """Ring buffer of the last W strides' records; stride i is in row ``i % W``.
 
-    One (W, 17) array (a single in-place update per stride), read by name,
-    and the window's moments, kept by rank-1 updates so that a refit costs no
-    pass over the window: ``moments`` is ``sum_i [r_i - ref, 1] [r_i - ref, 1]^T``
-    (18, 18) over the window's rows ``r_i`` (its last entry counts the rows),
-    about ``ref`` (17,), a recent row (shifting keeps the centring that the fit
-    does from cancelling digits). Each stride adds the new row's outer product
-    and removes the oldest's; to keep rounding from accumulating, a second sum
-    (``block``, about ``block_ref``) restarts every W strides from the first
-    row of a block and replaces ``moments`` once it holds exactly the window's
-    rows (every W strides), so the rolling sum is never more than W updates old.
+    One (W, 17) array (a single in-place update per stride), read by name.
     """
 
-    rows: jnp.ndarray       # (W, 17): x_i | p_try,i | x_{i+1} | J_i
-    moments: jnp.ndarray    # (18, 18) moments of the window's rows about ref
-    ref: jnp.ndarray        # (17,)
-    block: jnp.ndarray      # (18, 18) moments of the current block's rows about block_ref
-    block_ref: jnp.ndarray  # (17,)
+    rows: jnp.ndarray     # (W, 17): x_i | p_try,i | x_{i+1} | J_i
 
     @property
     def x(self):          # (W, 4) mid-stance state x_i (s without theta)
@@ -63,26 +50,6 @@ class Window(NamedTuple):
         return self.rows[:, COL_J]
 
 
-def _outer1(d):
-    """``[d, 1] [d, 1]^T``: (18, 18) for a (17,) ``d``."""
-    a = jnp.concatenate([d, jnp.ones((1,), d.dtype)])
-    return a[:, None] * a[None, :]
-
-
-def push(win: Window, row, pos) -> Window:
-    """``win`` with ``row`` (17,) written at ``pos`` (the stride's ``i % W``) and its moments updated."""
-    W = win.rows.shape[0]
-    old = win.rows[pos]
-    moments = win.moments + (_outer1(row - win.ref) - _outer1(old - win.ref))
-    start, end = pos == 0, pos == W - 1
-    block_ref = jnp.where(start, row, win.block_ref)
-    block = jnp.where(start, 0.0, win.block) + _outer1(row - block_ref)
-    moments = jnp.where(end, block, moments)
-    ref = jnp.where(end, block_ref, win.ref)
-    rows = jax.lax.dynamic_update_index_in_dim(win.rows, row, pos, 0)
-    return Window(rows, moments, ref, block, block_ref)
-
-
 def window_row(s, p_try, s_next, J_i):
     """The (17,) row of one stride."""
     return jnp.concatenate([s[1:], p_try, s_next[1:], jnp.reshape(J_i, (1,))])
@@ -98,45 +65,7 @@ class LearnerState(NamedTuple):
 def init(window: int) -> LearnerState:
     """Zero gradient and an empty window of ``window`` strides."""
     z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
-    return LearnerState(z(N_CONTROLS), Window(z(window, ROW), z(ROW + 1, ROW + 1), z(ROW),
-                                              z(ROW + 1, ROW + 1), z(ROW)))
-
-
-def _cholesky_solve(lhs, rhs):
-    """Solve ``lhs X = rhs`` for symmetric positive definite ``lhs`` (n, n), ``rhs`` (n, m).
-
-    LAPACK's Cholesky factorisation (an entry-by-entry unrolled one runs ~25%
-    faster under ``vmap`` at 1,024 participants but adds ~10 s of compile time
-    per program).
-    """
-    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(lhs), rhs)
-
-
-def _solve_small(a, b):
-    """Solve ``a x = b`` for a small (n, n) ``a`` and (n,) ``b``: Gaussian elimination
-    with partial pivoting, unrolled in element-wise operations (see :func:`_cholesky_solve`)."""
-    n = a.shape[0]
-    m = jnp.concatenate([a, b[:, None]], axis=1)        # (n, n + 1)
-    rows = [m[i] for i in range(n)]
-    for j in range(n):
-        # Pivot: the first remaining row with the largest |entry| in column j goes to row j.
-        piv, size = j, jnp.abs(rows[j][j])
-        for i in range(j + 1, n):
-            better = jnp.abs(rows[i][j]) > size
-            piv, size = jnp.where(better, i, piv), jnp.where(better, jnp.abs(rows[i][j]), size)
-        best = rows[j]
-        for i in range(j + 1, n):
-            best = jnp.where(piv == i, rows[i], best)
-        rows = rows[:j] + [best] + [jnp.where(piv == i, rows[j], rows[i]) for i in range(j + 1, n)]
-        for i in range(j + 1, n):
-            rows[i] = rows[i] - (rows[i][j] / best[j]) * best
-    x = [None] * n
-    for j in reversed(range(n)):
-        r = rows[j][n]
-        for k in range(j + 1, n):
-            r = r - rows[j][k] * x[k]
-        x[j] = r / rows[j][j]
-    return jnp.stack(x)
+    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)))
 
 
 def least_squares(Z, Y, valid=True, newest=-1):
@@ -167,37 +96,9 @@ def least_squares(Z, Y, valid=True, newest=-1):
     gram = Zs.T @ jnp.concatenate([Zs, Yc], axis=1)          # (n, n + m)
     lhs = jnp.where(valid, gram[:, :n], jnp.eye(n))
     rhs = jnp.where(valid, gram[:, n:], 0.0)
-    beta = _cholesky_solve(lhs, rhs) / scale[:, None]
+    factor = jax.scipy.linalg.cho_factor(lhs)
+    beta = jax.scipy.linalg.cho_solve(factor, rhs) / scale[:, None]
     return beta, ym - zm @ beta, Yc[newest] - Zc[newest] @ beta
-
-
-def least_squares_moments(moments, d_new, n_z, valid=True):
-    """:func:`least_squares` from the window's moments (see :class:`Window`).
-
-    The same centred and scaled normal equations, with the centred cross
-    products ``C = S - s s^T / n`` from the moments ``[[S, s], [s^T, n]]``
-    about a reference row instead of a pass over the window.
-
-    Args:
-      moments: (k + 1, k + 1) moments of the rows [z | y] about a reference.
-      d_new: (k,) newest row minus the reference (for its residual).
-      n_z: static number of regressor columns (z first).
-      valid: as in :func:`least_squares`.
-
-    Returns:
-      ``(beta (n_z, m), newest residual (m,))``.
-    """
-    k = moments.shape[0] - 1
-    count = jnp.where(valid, moments[k, k], 1.0)
-    mean = moments[:k, k] / count
-    C = moments[:k, :k] - moments[:k, k][:, None] * mean[None, :]
-    var = jnp.diagonal(C)[:n_z]
-    scale = jnp.where(var > 0, jnp.sqrt(jnp.where(var > 0, var, 1.0)), 1.0)
-    lhs = jnp.where(valid, C[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
-    rhs = jnp.where(valid, C[:n_z, n_z:] / scale[:, None], 0.0)
-    beta = _cholesky_solve(lhs, rhs) / scale[:, None]
-    c_new = d_new - mean
-    return beta, c_new[n_z:] - c_new[:n_z] @ beta
 
 
 def asymptotic_gradient(A, B, F, G, internal_model: bool):
@@ -209,7 +110,7 @@ def asymptotic_gradient(A, B, F, G, internal_model: bool):
     """
     if not internal_model:
         return G
-    z = _solve_small((jnp.eye(A.shape[0]) - A).T, F)
+    z = jnp.linalg.solve((jnp.eye(A.shape[0]) - A).T, F)
     return B.T @ z + G
 
 
@@ -234,14 +135,6 @@ def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, 
     A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
     F, G = beta[:nx, nx], beta[nx:, nx]
     return asymptotic_gradient(A, B, F, G, internal_model), res[nx]
-
-
-def gradient_from_fit(beta, resid, internal_model: bool):
-    """The gradient (8,) and the J model's residual from the fit's ``beta`` (12, 5)."""
-    nx = STATE_DIMS
-    A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
-    F, G = beta[:nx, nx], beta[nx:, nx]
-    return asymptotic_gradient(A, B, F, G, internal_model), resid[nx]
 
 
 def gradient_step(g, learning_rate, radius, relax: float = 0.0):
@@ -279,10 +172,10 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     W = config.window
     pos = i % W
     row = jnp.where(keep, state.window.rows[pos], window_row(s, p_try, s_next, J))
-    win = push(state.window, row, pos)
+    win = Window(jax.lax.dynamic_update_index_in_dim(state.window.rows, row, pos, 0))
     full = i + 1 > W
-    beta, res = least_squares_moments(win.moments, row - win.ref, STATE_DIMS + N_CONTROLS, full)
-    g_fit, resid = gradient_from_fit(beta, res, config.internal_model)
+    g_fit, resid = fit_and_gradient(win.x, win.p, win.x_next, win.J, config.internal_model,
+                                    full, pos)
     if config.prediction_error_gate:
         thr = params.prediction_error_threshold
         if config.relax:   # smooth gate on the scale of the threshold (an infinite one: open)

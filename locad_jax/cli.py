@@ -4,7 +4,8 @@
     locad run EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--set NAME=VALUE ...] [--vary NAME=DIST ...] [--out DIR]
     locad run --from RUN.json [--out DIR]
-    locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N] [--scheduler ADDRESS | --workers N]
+    locad sweep NAME|SPEC.toml [--out DIR] [--chunk-rows N] [--vary NAME=DIST ...]
+                [--scheduler ADDRESS | --workers N]
     locad params
     locad report [--participants N] [--seed S] [--vary NAME=DIST ...] [--out DIR]
     locad claims [--grid SPEC] [--participants N] [--strides N] [--out DIR] [--scheduler ADDRESS | --workers N]
@@ -399,8 +400,11 @@ def cmd_sweep(args):
     _check_cluster(args)
     from . import sweep, sweeps
 
+    from .variability import parse_items, text
+
     args.spec = sweeps.path(args.spec)
-    spec = sweep.load_spec(args.spec)
+    vary = {k: text(d) for k, d in parse_items(args.vary).items()}   # plain data in the spec
+    spec = sweep.load_spec(args.spec, vary)
     name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0].replace("_", "-")
     out = args.out or os.path.join("runs", f"sweep-{name}")
     check_out(out)
@@ -410,7 +414,8 @@ def cmd_sweep(args):
     try:
         with _sweep_options(args, cache) as options:
             sweep.run_sweep(args.spec, os.path.abspath(out) if options else out,
-                            progress=not args.quiet, chunk_rows=args.chunk_rows, **options)
+                            progress=not args.quiet, chunk_rows=args.chunk_rows, vary=vary,
+                            **options)
     except KeyboardInterrupt:
         man = os.path.join(out, "manifest.json")
         done, total = 0, "?"
@@ -419,6 +424,7 @@ def cmd_sweep(args):
                 m = json.load(f)
             done, total = len(m["chunks"]), m["n_chunks"]
         cmd = ["locad", "sweep", args.spec, "--out", out]
+        cmd += [a for v in args.vary or [] for a in ("--vary", v)]
         if args.chunk_rows:
             cmd += ["--chunk-rows", str(args.chunk_rows)]
         cmd += _cluster_flags(args)
@@ -537,6 +543,9 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
     sw.add_argument("--chunk-rows", type=int, help="rows (point x participant) per chunk "
                     "(default: from the spec's memory budget); the numbers do not depend on it")
+    sw.add_argument("--vary", action="append", metavar="NAME=DIST",
+                    help=VARY_HELP.replace("(repeatable)", "at every point, added to the spec's "
+                                           "[vary] (repeatable)"))
     _cluster_options(sw)
     rp = command("report", cmd_report, "Supplementary Table 1: group comparisons",
                  parents=[jax_opts])

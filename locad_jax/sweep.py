@@ -54,13 +54,18 @@ SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
 VARY = "vary."
 
 
-def load_spec(path) -> dict:
+def load_spec(path, vary: dict | None = None) -> dict:
     """Read and validate a sweep spec; returns it with ``points`` (list of dicts).
 
     Every point's values are checked against the parameter tree here, before
     anything runs or is written (ValueError: one line naming the file).
+    ``vary`` ({name: distribution text}, the command's ``--vary``) is merged
+    into the spec's ``[vary]`` table (so into its fingerprint: a resume needs
+    the same ``--vary``).
     """
     spec = experiments.read_toml(path)
+    if vary:   # the command's --vary: added to (and replacing names of) the spec's [vary]
+        spec["vary"] = {**spec.get("vary", {}), **vary}
     unknown = set(spec) - SPEC_KEYS
     if unknown:
         raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(SPEC_KEYS)}")
@@ -287,7 +292,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
 
 
 def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None = None,
-              client=None, compile_cache_dir: str | None = None):
+              client=None, compile_cache_dir: str | None = None, vary: dict | None = None):
     """Run (or resume) a sweep; returns the path of its Parquet dataset.
 
     Args:
@@ -300,11 +305,13 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         tasks (:func:`run_chunk`), on its workers; None: here, one by one.
         ``out`` must then be a folder every worker can write.
       compile_cache_dir: JAX's persistent compilation cache for the workers.
+      vary: per-participant distributions added to the spec's ``[vary]``
+        (:func:`load_spec`).
     """
     if chunk_rows is not None and (isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int)
                                    or chunk_rows < 1):
         raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
-    spec = load_spec(spec_path)
+    spec = load_spec(spec_path, vary)
     spec_dir = os.path.dirname(os.path.abspath(spec_path))
     exp = _spec_exp(spec, spec_dir)
     n_strides = int(spec.get("strides", exp.n_strides))

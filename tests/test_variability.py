@@ -219,6 +219,21 @@ def test_sweep_spec_vary_validation(tmp_path):
         sweep.load_spec(p)
 
 
+def test_sweep_command_vary_joins_the_spec(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(SWEEP)
+    spec = sweep.load_spec(p, {"exploration": "lognormal:0.1"})
+    assert spec["vary"] == {"memory_formation_rate": "truncnormal:20%",
+                            "exploration": "lognormal:0.1"}
+    assert sweep._fingerprint(spec) != sweep._fingerprint(sweep.load_spec(p))
+    over = sweep.load_spec(p, {"memory_formation_rate": "none"})
+    assert over["vary"] == {"memory_formation_rate": "none"}
+    out = tmp_path / "o"
+    assert cli.main(["sweep", str(p), "--vary", "exploration=normal:1e-5", "--out",
+                     str(out)]) == 2
+    assert "exploration" in capsys.readouterr().err and not out.exists()
+
+
 def test_command_rejects_bad_vary_before_running(tmp_path, capsys):
     out = tmp_path / "o"
     assert cli.main(["run", "classic-split-belt", "--vary", "learning_rate=normal:1e-5",

@@ -191,6 +191,13 @@ def _population(keys, params, schedule, p_default, carry, noise, *, config, axes
 _population_jit = jax.jit(_population, static_argnames=("config", "axes_def", "axes_leaves"))
 
 
+def _in_axes(keys, params, schedule, carry, noise) -> tuple:
+    """vmap axes of ``_single``'s arguments in a population: 0 where batched."""
+    return (None if keys is None else 0, batch_axes(params),
+            sch.BeltSchedule(*(0 if jnp.ndim(schedule.t) == 2 else None,) * 2), None,
+            None if carry is None else 0, None if noise is None else 0)
+
+
 def simulate_population_traced(keys, params: Params, schedule: sch.BeltSchedule, config: Config,
                                *, noise: noise_mod.Noise | None = None,
                                carry: Carry | None = None, p_default=None) -> SimResult:
@@ -214,10 +221,8 @@ def simulate_population_traced(keys, params: Params, schedule: sch.BeltSchedule,
     """
     params = as_arrays(params)
     p0 = jnp.asarray(C.DEFAULT_P if p_default is None else p_default, jnp.float64)
-    in_axes = (None if keys is None else 0, batch_axes(params),
-               sch.BeltSchedule(*(0 if jnp.ndim(schedule.t) == 2 else None,) * 2), None,
-               None if carry is None else 0, None if noise is None else 0)
-    return jax.vmap(functools.partial(_single, config=config), in_axes=in_axes)(
+    return jax.vmap(functools.partial(_single, config=config),
+                    in_axes=_in_axes(keys, params, schedule, carry, noise))(
         keys, params, schedule, p0, carry, noise)
 
 
@@ -260,14 +265,7 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
     schedule = _check_schedule(schedule, batch)
     config = resolve(config, schedule, params)
     params = as_arrays(params)
-    in_axes = (
-        None if keys is None else 0,
-        batch_axes(params),
-        sch.BeltSchedule(*(0 if schedule.t.ndim == 2 else None,) * 2),
-        None,
-        None if carry is None else 0,
-        None if noise is None else 0,
-    )
+    in_axes = _in_axes(keys, params, schedule, carry, noise)
     leaves, treedef = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
     sharding = row_sharding()
     pad = 0 if sharding is None else -batch % sharding.mesh.size

@@ -1,3 +1,4 @@
+import gc
 import os
 
 os.environ.setdefault("LOCAD_NO_COMPILE_CACHE", "1")   # tests never write the user's cache
@@ -23,3 +24,18 @@ def ref_dir():
 @pytest.fixture
 def key():
     return jax.random.key(0)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    """Drop JAX's compiled programs after each test module.
+
+    One process compiles a few thousand programs over the whole suite; kept, their
+    code mappings and memory grow without bound (11,000 memory maps and 9.5 GB after
+    two modules) until XLA's compiler segfaults near the end of the run. Modules that
+    share a population share it through session fixtures, which hold arrays, not
+    programs, so nothing is recomputed.
+    """
+    yield
+    jax.clear_caches()
+    gc.collect()

@@ -68,6 +68,9 @@ class Config:
       record_every: keep every k-th stride (strides 0, k, 2k, ...; 0-based).
       relax: temperature of the smooth relaxations of the hard switches
         (:mod:`locad_jax.relax`; >= 0, 0 = exact, the release).
+      half_step_jacobian: differentiate each half step through its explicit
+        Jacobian (:mod:`locad_jax.halfstep`): the same values, a reverse mode
+        that compiles in seconds; reverse-mode gradient functions set it.
     """
 
     n_strides: int = 300
@@ -89,6 +92,7 @@ class Config:
     record: tuple = RECORD_FIELDS
     record_every: int = 1
     relax: float = 0.0
+    half_step_jacobian: bool = False
 
     def __post_init__(self):
         def bad(field, why):
@@ -129,6 +133,8 @@ class Config:
         if unknown:
             bad("record", f"unknown field {unknown[0]!r}; known: {', '.join(RECORD_FIELDS)}")
         object.__setattr__(self, "relax", rx.validate(self.relax))
+        if not isinstance(self.half_step_jacobian, bool):
+            bad("half_step_jacobian", "must be True or False")
         if not isinstance(self.record_every, int) or not 1 <= self.record_every <= self.n_strides:
             bad("record_every", f"must be an integer in [1, n_strides={self.n_strides}]")
 

@@ -283,6 +283,8 @@ def gradient_function(objective: Callable, names, *, schedule, config: Config = 
     config = _resolve_traced(config, schedule, put, x0)
     if mode == "auto":
         mode = "forward" if x0.size <= FORWARD_MAX_ENTRIES else "reverse"
+    if mode == "reverse":   # half steps differentiate through their Jacobians (compile time)
+        config = config.replace(half_step_jacobian=True)
     p0 = None if p_default is None else jnp.asarray(p_default, jnp.float64)
 
     def scalar(out):

@@ -18,10 +18,21 @@ Gauss-Legendre quadrature (split at the forces' kinks), and
 an event inside a segment is located by Newton's method in theta on the
 Legendre interpolant of the integrand through the quadrature nodes. All work
 is fixed-size, so the function is smooth, vmappable and differentiable.
+
+Reverse mode: transposing this unrolled, branch-free program is what makes
+``jax.grad`` through a stride slow to compile (minutes, against seconds for
+forward mode). With ``config.half_step_jacobian`` the half step carries its
+own derivative rule instead: the Jacobian of its outputs with respect to its
+perturbed inputs, by forward mode on the primal values, times the tangents.
+Under ``jax.grad`` the Jacobian is part of the forward pass and only the small
+product is transposed. The values are the same; only the derivative's route
+differs (:mod:`locad_jax.differentiable` turns it on in reverse mode).
 """
 
+import functools
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -166,6 +177,12 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
     Returns:
       A :class:`HalfStep`.
     """
+    if getattr(config, "half_step_jacobian", False):
+        return _dense(theta0, omega0, t0, theta1, belt, schedule, tuple(forces), config)
+    return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config)
+
+
+def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
     n_seg = config.half_step_segments
     impulsive = [f for f in forces if hasattr(f, "next_impulse")]
     theta_c, w2_c, t_c, t_phase = theta0, omega0 * omega0, t0, t0
@@ -218,3 +235,38 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
         t_phase = jnp.where(active & ~finish, t_ev, t_phase)
         done = done | finish | fallen
     return HalfStep(t=t_c, omega=jnp.sqrt(jnp.maximum(w2_c, 0.0)), dy=dy, fallen=fallen)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4, 7))
+def _dense(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
+    return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config)
+
+
+def _dense_jvp(belt, config, primals, tangents):
+    """Tangents of (t, omega, dy) as (explicit Jacobian by forward mode) x (input tangents)."""
+    is_zero = lambda x: isinstance(x, jax.custom_derivatives.SymbolicZero)  # noqa: E731
+    leaves, tree = jax.tree_util.tree_flatten(primals)
+    t_leaves = jax.tree_util.tree_leaves(tangents, is_leaf=is_zero)
+    live = [i for i, t in enumerate(t_leaves) if not is_zero(t)]
+    if not live:
+        out = _dense(*primals[:4], belt, *primals[4:], config)
+        zero = jnp.zeros_like(out.t)
+        return out, HalfStep(zero, zero, zero, np.zeros(np.shape(out.fallen), jax.dtypes.float0))
+
+    def run(*xs):
+        full = list(leaves)
+        for i, x in zip(live, xs):
+            full[i] = x
+        th0, om0, t0, th1, schedule, forces = jax.tree_util.tree_unflatten(tree, full)
+        out = _integrate(th0, om0, t0, th1, belt, schedule, forces, config)
+        return jnp.stack([out.t, out.omega, out.dy]), out
+
+    jacs, out = jax.jacfwd(run, argnums=tuple(range(len(live))), has_aux=True)(
+        *(leaves[i] for i in live))
+    tan = sum(jnp.tensordot(J, t_leaves[i], axes=jnp.ndim(leaves[i]))
+              for J, i in zip(jacs, live))
+    fallen_dot = np.zeros(np.shape(out.fallen), jax.dtypes.float0)
+    return out, HalfStep(tan[0], tan[1], tan[2], fallen_dot)
+
+
+_dense.defjvp(_dense_jvp, symbolic_zeros=True)

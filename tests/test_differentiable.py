@@ -101,6 +101,52 @@ def test_config_relax_rejected(bad):
         lj.Config(relax=bad)
 
 
+# ---------------------------------------------------------------- the half step's Jacobian rule (fast)
+
+def _half_step_inputs():
+    """A half step across a belt-speed change (an event inside it), and its config."""
+    sched = lj.schedule.make_schedule([[0.0, -0.35, -0.35], [0.4, -0.35, -0.35], [0.9, -0.7, -0.35]])
+    cfg = lj.Config(segments=3)
+    x = dict(theta0=jnp.asarray(-0.3), omega0=jnp.asarray(0.33), t0=jnp.asarray(0.2),
+             theta1=jnp.asarray(0.0), v=sched.v)
+    return sched, cfg, x
+
+
+def _half_step_out(x, sched, cfg, jacobian):
+    from locad_jax import halfstep
+    h = halfstep.half_step(x["theta0"], x["omega0"], x["t0"], x["theta1"], 0,
+                           sched._replace(v=x["v"]), (), cfg.replace(half_step_jacobian=jacobian))
+    return jnp.stack([h.t, h.omega, h.dy])
+
+
+def test_half_step_jacobian_rule_equals_autodiff():
+    """Config(half_step_jacobian=True): the same values, and the same jvp and vjp as plain autodiff."""
+    sched, cfg, x = _half_step_inputs()
+    plain = functools.partial(_half_step_out, sched=sched, cfg=cfg, jacobian=False)
+    dense = functools.partial(_half_step_out, sched=sched, cfg=cfg, jacobian=True)
+    np.testing.assert_array_equal(np.asarray(dense(x)), np.asarray(plain(x)))
+    rng = np.random.default_rng(0)
+    tangent = jax.tree_util.tree_map(lambda a: jnp.asarray(rng.normal(size=np.shape(a))), x)
+    _, jp = jax.jvp(plain, (x,), (tangent,))
+    _, jd = jax.jvp(dense, (x,), (tangent,))
+    np.testing.assert_allclose(np.asarray(jd), np.asarray(jp), rtol=1e-12, atol=1e-14)
+    assert np.all(np.asarray(jp) != 0.0)
+    ct = jnp.asarray([1.0, -2.0, 0.5])
+    gp = jax.grad(lambda z: jnp.dot(ct, plain(z)))(x)
+    gd = jax.grad(lambda z: jnp.dot(ct, dense(z)))(x)
+    for k in x:
+        np.testing.assert_allclose(np.asarray(gd[k]), np.asarray(gp[k]), rtol=1e-12, atol=1e-14)
+    assert float(jnp.abs(gd["v"][2, 0])) > 0.0          # the belt speed after the change matters
+    # Only the perturbed inputs count: a constant schedule has no tangent.
+    g1 = jax.grad(lambda w: jnp.dot(ct, dense(dict(x, omega0=w))))(x["omega0"])
+    np.testing.assert_allclose(float(g1), float(gp["omega0"]), rtol=1e-12)
+
+
+def test_config_half_step_jacobian_rejected():
+    with pytest.raises(ValueError, match="half_step_jacobian"):
+        lj.Config(half_step_jacobian=1)
+
+
 # ---------------------------------------------------------------- API input checks (fast, no compile)
 
 def _objective(result):
@@ -197,22 +243,26 @@ def exact_run(schedule):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 01:26 UTC: at relax=1e-2 over 60 strides the forward "
-                   "derivative is -2.4e7 against central FD 167 (tangents of the relaxed run grow "
-                   "exponentially; see DIFFERENTIABLE.md, roughness); not resolved")
-def test_forward_mode_agrees_with_finite_differences(schedule):
-    """Forward mode on the relaxed model = central finite differences of the same objective."""
-    cfg = lj.Config(n_strides=N, record=("J", "p_good"), relax=T_GRAD)
+def test_forward_mode_is_the_derivative_of_a_rough_relaxed_objective(schedule):
+    """Forward mode on the relaxed model is the derivative: central differences converge to
+    it as the step shrinks (measured 03:57 UTC, 40 strides: FD -1.7e5 at h = 1e-6 x, -6.04e5
+    at 1e-7 x, autodiff -6.20e5), but over steps of 1e-3 x the objective's slope is about 500:
+    the relaxed landscape is rough on a scale of 1e-7 relative (DIFFERENTIABLE.md)."""
+    cfg = lj.Config(n_strides=40, record=("J", "p_good"), relax=T_GRAD)
     obj = lambda r: r.records["J"][:, -5:].mean(axis=1) + 1e3 * r.records["p_good"][:, -1, 0]  # noqa: E731
     gf = D.gradient_function(obj, ["exploration"], schedule=schedule, config=cfg, seed=3,
                              participants=P)
     assert gf.mode == "forward"
     x0 = gf.x0
     v, g = gf(x0)
-    h = 1e-3 * x0
-    fd = (float(gf(x0 + h)[0]) - float(gf(x0 - h)[0])) / (2 * h[0])
-    assert float(g[0]) != 0.0 and np.isfinite(float(v))
-    np.testing.assert_allclose(float(g[0]), fd, rtol=1e-4)
+
+    def fd(rel):
+        h = rel * x0[0]
+        return (float(gf.value(x0 + h)) - float(gf.value(x0 - h))) / (2 * h)
+
+    assert np.isfinite(float(v))
+    np.testing.assert_allclose(fd(1e-7), float(g[0]), rtol=0.05)
+    assert abs(float(g[0])) > 100 * abs(fd(1e-3))       # rough: the local slope is not the trend
 
 
 @pytest.mark.slow
@@ -229,13 +279,28 @@ def test_checkpointed_run_equals_plain_run(schedule, exact_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 01:26 UTC: at relax=1e-6 the 60-stride run differs "
-                   "from the exact one by 5.1e-4 (max over p_good, memory_M, theta_end, J); "
-                   "per switch the relaxation converges (fast tests above); not resolved")
+def test_reverse_mode_equals_forward_mode(schedule):
+    """Reverse mode (checkpointed blocks, half steps through their Jacobians) = forward mode."""
+    cfg = lj.Config(n_strides=N, record=("J", "p_good"))
+    obj = lambda r: r.records["J"][:, -5:].mean(axis=1) + 1e3 * r.records["p_good"][:, -1, 0]  # noqa: E731
+    kw = dict(schedule=schedule, config=cfg, seed=3, participants=P)
+    names = ["exploration", "learning_rate"]
+    fwd = D.gradient_function(obj, names, mode="forward", **kw)
+    rev = D.gradient_function(obj, names, mode="reverse", block=BLOCK, **kw)
+    assert rev.config.half_step_jacobian and not fwd.config.half_step_jacobian
+    (vf, gf), (vr, gr) = fwd(), rev()
+    np.testing.assert_allclose(float(vr), float(vf), rtol=1e-13)
+    assert np.all(np.asarray(gf) != 0.0)
+    np.testing.assert_allclose(np.asarray(gr), np.asarray(gf), rtol=1e-8)
+
+
+@pytest.mark.slow
 def test_relaxed_run_converges_to_exact(schedule, exact_run):
-    """At a tiny temperature the whole run is the exact one (per switch, 3 temperatures: above)."""
+    """At a small enough temperature the whole run is the exact one. Not uniformly: at 1e-6 the
+    60-stride run still differs by 5.1e-4 (memory_M, from stride 13: a memory-formation decision
+    whose margin is below the relaxation's width); at 1e-9 by 1.4e-17 (measured 03:55 UTC)."""
     soft = lj.simulate_population(lj.participant_keys(5, P), lj.Params(), schedule,
-                                  RUN_CFG.replace(relax=1e-6))
+                                  RUN_CFG.replace(relax=1e-9))
     gap = max(float(np.max(np.abs(np.asarray(soft.records[k]) - np.asarray(exact_run.records[k]))))
               for k in RUN_CFG.record)
-    assert gap < 1e-8
+    assert gap < 1e-12

@@ -13,8 +13,10 @@ cheap to compile, cost growing with the number of entries), ``"reverse"``
 scan over blocks of ``block`` strides whose body is checkpointed, so the
 backward pass stores one carry per block and rematerialises the strides of
 one block at a time; memory grows with ``n_strides / block + block``, not
-with ``n_strides``), ``"auto"``: forward for at most
-:data:`FORWARD_MAX_ENTRIES` entries, reverse above.
+with ``n_strides``; the half steps differentiate through their explicit
+Jacobians, ``Config.half_step_jacobian``, which keeps the program quick to
+compile), ``"auto"``: forward for at most :data:`FORWARD_MAX_ENTRIES`
+entries, reverse above.
 
 Flattening: the named leaves are taken in the order given, each raveled in
 C order (``gains`` (2, 4) gives ``gains[0,0], gains[0,1], ..., gains[1,3]``);

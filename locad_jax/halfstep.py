@@ -184,57 +184,77 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
 
 def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
     n_seg = config.half_step_segments
-    impulsive = [f for f in forces if hasattr(f, "next_impulse")]
-    theta_c, w2_c, t_c, t_phase = theta0, omega0 * omega0, t0, t0
-    dy = jnp.zeros_like(t0)
     fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
-    done = fallen
-    for seg in range(n_seg):
-        a = sch.accel(schedule, t_phase, belt)
-        on = tuple((t_phase >= f.switch_on).astype(t0.dtype) for f in forces)
-        law = _Law(theta_c, w2_c, a, tuple(forces), on)
-        last = seg == n_seg - 1
-        q = _quadrature(theta_c, theta1, law, config.nodes, interp=not last)
-        t_full = q.total
-        w2_full = law.omega_sq(theta1)
-        fell_full = ~(_min_omega_sq(theta_c, theta1, w2_full, law, q) > 0.0)
-        if last:
-            finish, theta_s, t_s, fell, w2_s = ~done, theta1, t_full, fell_full, w2_full
-            t_ev = t_phase
-        else:
-            t_ev = sch.next_knot(schedule, t_phase)
-            for f in forces:
-                t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
-            kicks = [f.next_impulse(t_phase) for f in impulsive]
-            for t_k, _ in kicks:
-                t_ev = jnp.minimum(t_ev, t_k)
-            gap = t_ev - t_c
-            event = fell_full | (t_full > gap)
-            theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q,
-                               config.newton_iters)
-            t_part, _ = q.time_to(theta_ev)
-            w2_ev = law.omega_sq(theta_ev)
-            fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
-            theta_s = jnp.where(event, theta_ev, theta1)
-            w2_s = jnp.where(event, w2_ev, w2_full)
-            t_s = jnp.where(event, t_part, t_full)
-            fell = jnp.where(event, fell_part, fell_full)
-            finish = ~done & ~event
-            # An impulse at the event: the speed jumps (theta is continuous).
-            hit = event & ~fell
-            for t_k, size in kicks:
-                om = jnp.sqrt(jnp.maximum(w2_s, 0.0)) + size
-                w2_s = jnp.where(hit & (t_k == t_ev), om * om, w2_s)
-        active = ~done
-        v0 = sch.speed(schedule, t_c, belt)
-        dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)
-        fallen = fallen | (active & fell)
-        theta_c = jnp.where(active, theta_s, theta_c)
-        w2_c = jnp.where(active, w2_s, w2_c)
-        t_c = jnp.where(active, t_c + t_s, t_c)
-        t_phase = jnp.where(active & ~finish, t_ev, t_phase)
-        done = done | finish | fallen
-    return HalfStep(t=t_c, omega=jnp.sqrt(jnp.maximum(w2_c, 0.0)), dy=dy, fallen=fallen)
+    state = _Segments(theta0, omega0 * omega0, t0, t0, jnp.zeros_like(t0), fallen, fallen)
+    seg = functools.partial(_segment, theta1=theta1, belt=belt, schedule=schedule,
+                            forces=tuple(forces), config=config)
+    if n_seg > 2:   # the middle segments are one loop body: compile time independent of n_seg
+        state, _ = jax.lax.scan(lambda c, _: (seg(c, last=False), None), state, None,
+                                length=n_seg - 1)
+    elif n_seg == 2:
+        state = seg(state, last=False)
+    state = seg(state, last=True)
+    return HalfStep(t=state.t_c, omega=jnp.sqrt(jnp.maximum(state.w2_c, 0.0)), dy=state.dy,
+                    fallen=state.fallen)
+
+
+class _Segments(NamedTuple):
+    """What the half step carries from one segment to the next (scalars)."""
+
+    theta_c: jnp.ndarray   # angle at the segment's start
+    w2_c: jnp.ndarray      # omega^2 there
+    t_c: jnp.ndarray       # time there
+    t_phase: jnp.ndarray   # time from which the next event is sought
+    dy: jnp.ndarray        # foot displacement so far
+    fallen: jnp.ndarray
+    done: jnp.ndarray      # reached theta1 (or fell)
+
+
+def _segment(c: _Segments, theta1, belt, schedule, forces, config, last: bool) -> _Segments:
+    """Integrate from ``c.theta_c`` to ``theta1`` or to the next event, whichever comes first."""
+    theta_c, w2_c, t_c, t_phase, dy, fallen, done = c
+    impulsive = [f for f in forces if hasattr(f, "next_impulse")]
+    a = sch.accel(schedule, t_phase, belt)
+    on = tuple((t_phase >= f.switch_on).astype(t_c.dtype) for f in forces)
+    law = _Law(theta_c, w2_c, a, tuple(forces), on)
+    q = _quadrature(theta_c, theta1, law, config.nodes, interp=not last)
+    t_full = q.total
+    w2_full = law.omega_sq(theta1)
+    fell_full = ~(_min_omega_sq(theta_c, theta1, w2_full, law, q) > 0.0)
+    if last:
+        finish, theta_s, t_s, fell, w2_s = ~done, theta1, t_full, fell_full, w2_full
+        t_ev = t_phase
+    else:
+        t_ev = sch.next_knot(schedule, t_phase)
+        for f in forces:
+            t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
+        kicks = [f.next_impulse(t_phase) for f in impulsive]
+        for t_k, _ in kicks:
+            t_ev = jnp.minimum(t_ev, t_k)
+        gap = t_ev - t_c
+        event = fell_full | (t_full > gap)
+        theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q, config.newton_iters)
+        t_part, _ = q.time_to(theta_ev)
+        w2_ev = law.omega_sq(theta_ev)
+        fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
+        theta_s = jnp.where(event, theta_ev, theta1)
+        w2_s = jnp.where(event, w2_ev, w2_full)
+        t_s = jnp.where(event, t_part, t_full)
+        fell = jnp.where(event, fell_part, fell_full)
+        finish = ~done & ~event
+        # An impulse at the event: the speed jumps (theta is continuous).
+        hit = event & ~fell
+        for t_k, size in kicks:
+            om = jnp.sqrt(jnp.maximum(w2_s, 0.0)) + size
+            w2_s = jnp.where(hit & (t_k == t_ev), om * om, w2_s)
+    active = ~done
+    v0 = sch.speed(schedule, t_c, belt)
+    dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)
+    fallen = fallen | (active & fell)
+    return _Segments(
+        theta_c=jnp.where(active, theta_s, theta_c), w2_c=jnp.where(active, w2_s, w2_c),
+        t_c=jnp.where(active, t_c + t_s, t_c), t_phase=jnp.where(active & ~finish, t_ev, t_phase),
+        dy=dy, fallen=fallen, done=done | finish | fallen)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4, 7))

@@ -61,7 +61,7 @@ def pad_schedule(schedule: BeltSchedule, n_knots: int) -> BeltSchedule:
 
 def _search(knots, t, side):
     """searchsorted with a method suited to the (static) table size."""
-    method = "compare_all" if knots.shape[-1] <= 64 else "scan_unrolled"
+    method = "compare_all" if knots.shape[-1] <= 64 else "scan"
     return jnp.searchsorted(knots, t, side=side, method=method)
 
 

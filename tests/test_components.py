@@ -164,7 +164,7 @@ def test_component_states_in_the_carry():
 WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
             "fitting", "protocols", "reference", "bench", "measures", "theories", "compare",
             "pandas", "matplotlib", "tqdm", "cluster", "fidelity", "dask", "distributed",
-            "bench_gradients"}
+            "bench_gradients", "bench_compile"}
 _ROOT = os.path.dirname(lj.__file__)
 #: Every module of the package that is not a workflow module (new ones included).
 MODEL = sorted(os.path.relpath(os.path.join(d, f), _ROOT)[:-3]

@@ -32,3 +32,13 @@ def test_bench_device_and_speedup():
     # 0.62 s per stride for one participant: 1 / 0.62 participant-strides/s is x1.
     assert abs(bench.speedup(1 / 0.62) - 1.0) < 1e-12
     assert abs(bench.speedup(100_000) - 62_000) < 1e-6
+
+
+def test_bench_compile_times_one_experiment_per_program_kind():
+    from locad_jax import bench_compile, experiments
+
+    reps = bench_compile.representatives()
+    kinds = [bench_compile.program_kind(e) for e in reps]
+    assert len(set(kinds)) == len(reps) and reps[0].name == "classic-split-belt"
+    assert {bench_compile.program_kind(e) for e in experiments.REGISTRY.values()} == set(kinds)
+    assert [e.name for e in bench_compile.representatives(["savings"])] == ["savings"]

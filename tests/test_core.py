@@ -222,9 +222,11 @@ def test_bad_config_and_inputs_rejected():
 @pytest.mark.slow
 def test_grad_through_a_whole_adaptation():
     """jax.grad through simulate (40 strides, learner active) matches finite
-    differences. Slow: XLA takes ~2 min to compile the reverse pass on 2 cores."""
+    differences. With the half steps' Jacobian rule, as reverse mode uses it
+    (plain autodiff's transpose of the half step: tests/test_differentiable.py);
+    the reverse pass compiles in about 80 s on 2 cores instead of 3-6 min."""
     key = lj.participant_keys(2, 1)[0]
-    cfg = lj.Config(n_strides=40, record=("J",))
+    cfg = lj.Config(n_strides=40, record=("J",), half_step_jacobian=True)
 
     def mean_cost(gain):
         return jnp.mean(lj.simulate(key, lj.Params(gain_scaling=gain), SPLIT, cfg).records["J"][-5:])

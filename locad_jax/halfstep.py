@@ -13,7 +13,8 @@ their instantaneous impulses (at an impulse of size ``m`` the speed jumps,
 ``omega_c -> omega_c + m``, and the energy integral restarts from there);
 the device forces follow :mod:`locad_jax.devices.base` (torque, potential,
 kinks, switch-on, optional impulses), whatever the device. A half step is split into a fixed,
-static number of such segments (``Config.segments``), each integrated with
+static number of such segments (``Config.segments``; two or more before the
+last share one ``lax.scan`` body, so the program does not grow with them), each integrated with
 Gauss-Legendre quadrature (split at the forces' kinks), and
 an event inside a segment is located by Newton's method in theta on the
 Legendre interpolant of the integrand through the quadrature nodes. All work

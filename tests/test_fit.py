@@ -179,18 +179,20 @@ def test_recovers_the_learning_rate_within_10_percent(lr_fit):
 
 
 @pytest.mark.slow
-def test_joint_fit_recovers_exploration_within_25_percent(observed):
-    exp, obs, _, _ = observed["classic-split-belt"]
+def test_joint_fit_recovers_learning_rate_and_gain_scaling_within_25_percent(observed):
+    """Two parameters that shape different parts of the curve: the feedback gains'
+    scaling sets the jump at the split, the learning rate the adaptation after it.
+    Measured over fit seeds 1-3 (04:50 UTC): learning rate -0.3%, -2.9%, -3.7%,
+    gain scaling -0.4%, +0.3%, +0.6%. (The learning rate and exploration at the
+    default rate are not jointly identifiable over 400 strides: docs/DIFFERENTIABLE.md.)"""
+    exp, obs, _, _ = observed["learning-rate-lower"]
     p = exp.params()
-    true = {"learning_rate": float(p.learning_rate), "exploration": float(p.exploration)}
-    start = {"learning_rate": 1.5 * true["learning_rate"], "exploration": true["exploration"] / 1.5}
+    true = {"learning_rate": float(p.learning_rate), "gain_scaling": float(p.gain_scaling)}
+    start = {"learning_rate": 1.5 * true["learning_rate"], "gain_scaling": true["gain_scaling"] / 1.3}
     res, wall = _recover(exp, obs, list(true), start)
     print("joint:", {n: (true[n], res.values[n], res.ci[n]) for n in true}, f"{wall:.0f} s")
-    # What holds over fit seeds 1-3: exploration within 25% (+3.1%, -2.1%, -3.8%). The
-    # learning rate does not (-10.3%, +50%, +202%): over 400 strides at the default rate
-    # the step is clipped to the trust region for most strides, where the curve does
-    # not depend on the learning rate (docs/DIFFERENTIABLE.md, "Recovery").
-    assert abs(res.values["exploration"] / true["exploration"] - 1) < 0.25
+    for n in true:
+        assert abs(res.values[n] / true[n] - 1) < 0.25, n
     assert res.loss < 0.5 * min(res.info["group_initial_losses"])
 
 

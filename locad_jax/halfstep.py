@@ -268,9 +268,10 @@ def _dense_jvp(belt, config, primals, tangents):
     is_zero = lambda x: isinstance(x, jax.custom_derivatives.SymbolicZero)  # noqa: E731
     leaves, tree = jax.tree_util.tree_flatten(primals)
     t_leaves = jax.tree_util.tree_leaves(tangents, is_leaf=is_zero)
+    assert len(t_leaves) == len(leaves), "one tangent per input leaf"
     live = [i for i, t in enumerate(t_leaves) if not is_zero(t)]
     if not live:
-        out = _dense(*primals[:4], belt, *primals[4:], config)
+        out = _integrate(*primals[:4], belt, *primals[4:], config)
         zero = jnp.zeros_like(out.t)
         return out, HalfStep(zero, zero, zero, np.zeros(np.shape(out.fallen), jax.dtypes.float0))
 

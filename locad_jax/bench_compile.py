@@ -20,17 +20,7 @@ import time
 import jax
 
 from . import experiments, runner
-from .bench import device_info
-
-_COMPILES = []
-
-
-def _on_event(event: str, duration: float, **kwargs):
-    if event.endswith("backend_compile_duration"):
-        _COMPILES.append(duration)
-
-
-jax.monitoring.register_event_duration_secs_listener(_on_event)
+from .bench import _COMPILE_S, device_info   # bench's listener collects XLA compile events
 
 
 def program_kind(exp) -> tuple:
@@ -60,14 +50,13 @@ def representatives(names=None) -> list:
 
 def time_one(exp, target: float) -> dict:
     jax.clear_caches()
-    _COMPILES.clear()
+    _COMPILE_S.clear()
     t0 = time.perf_counter()
-    res = runner.run(exp, 1, 0)
-    jax.block_until_ready(res.records)
+    runner.run(exp, 1, 0)        # returns host (numpy) records: the run has finished
     wall = time.perf_counter() - t0
-    compile_s = sum(_COMPILES)
+    compile_s = sum(_COMPILE_S)
     return {"experiment": exp.name, "strides": exp.n_strides, "compile_s": round(compile_s, 2),
-            "programs": len(_COMPILES), "wall_s": round(wall, 2),
+            "programs": len(_COMPILE_S), "wall_s": round(wall, 2),
             "under_target": compile_s < target}
 
 
@@ -80,7 +69,10 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     jax.config.update("jax_enable_compilation_cache", False)
-    exps = list(experiments.REGISTRY.values()) if a.all else representatives(a.experiments)
+    try:
+        exps = list(experiments.REGISTRY.values()) if a.all else representatives(a.experiments)
+    except ValueError as e:   # an unknown experiment name: one line, exit 2
+        ap.error(str(e).split("; known:")[0] + " (see `locad experiments`)")
     info = device_info()
     if not a.json:
         print(f"device {info['device_kind']} ({info['device_platform']}), {info['dtype']}, "

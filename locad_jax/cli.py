@@ -399,7 +399,6 @@ def cmd_sweep(args):
     _positive("--chunk-rows", args.chunk_rows)
     _check_cluster(args)
     from . import sweep, sweeps
-
     from .variability import parse_items, text
 
     args.spec = sweeps.path(args.spec)

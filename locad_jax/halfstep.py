@@ -178,7 +178,7 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
     Returns:
       A :class:`HalfStep`.
     """
-    if getattr(config, "half_step_jacobian", False):
+    if config.half_step_jacobian:
         return _dense(theta0, omega0, t0, theta1, belt, schedule, tuple(forces), config)
     return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config)
 

@@ -11,7 +11,7 @@ import pytest
 
 import locad_jax as lj
 from locad_jax import differentiable as D
-from locad_jax import learner, memory
+from locad_jax import halfstep, learner, memory
 from locad_jax.protocols import CLASSIC_SPLIT_BELT
 
 TEMPS = (1e-2, 1e-3, 1e-4)
@@ -113,7 +113,6 @@ def _half_step_inputs():
 
 
 def _half_step_out(x, sched, cfg, jacobian):
-    from locad_jax import halfstep
     h = halfstep.half_step(x["theta0"], x["omega0"], x["t0"], x["theta1"], 0,
                            sched._replace(v=x["v"]), (), cfg.replace(half_step_jacobian=jacobian))
     return jnp.stack([h.t, h.omega, h.dy])

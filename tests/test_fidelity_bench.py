@@ -42,3 +42,13 @@ def test_bench_compile_times_one_experiment_per_program_kind():
     assert len(set(kinds)) == len(reps) and reps[0].name == "classic-split-belt"
     assert {bench_compile.program_kind(e) for e in experiments.REGISTRY.values()} == set(kinds)
     assert [e.name for e in bench_compile.representatives(["savings"])] == ["savings"]
+
+
+def test_bench_compile_rejects_an_unknown_experiment(capsys):
+    import pytest
+
+    from locad_jax import bench_compile
+
+    with pytest.raises(SystemExit) as e:
+        bench_compile.main(["nosuch"])
+    assert e.value.code == 2 and "unknown experiment 'nosuch'" in capsys.readouterr().err

@@ -17,7 +17,8 @@ static number of such segments (``Config.segments``; two or more before the
 last share one ``lax.scan`` body, so the program does not grow with them), each integrated with
 Gauss-Legendre quadrature (split at the forces' kinks), and
 an event inside a segment is located by Newton's method in theta on the
-Legendre interpolant of the integrand through the quadrature nodes. All work
+polynomial interpolant of the integrand through the quadrature nodes (a
+power series in the node coordinate, evaluated by Horner's rule). All work
 is fixed-size, so the function is smooth, vmappable and differentiable.
 
 Reverse mode: transposing this unrolled, branch-free program is what makes
@@ -45,11 +46,31 @@ def _gauss(n: int):
     return jnp.asarray(x), jnp.asarray(w)
 
 
-def _legendre_matrix(n: int):
-    """(n, n) map from integrand values at the Gauss nodes to Legendre coefficients."""
+@functools.lru_cache(maxsize=None)
+def _interpolant_matrices(n: int):
+    """Maps from integrand values at the ``n`` Gauss nodes to power-series coefficients in
+    ``u`` (the node coordinate on [-1, 1]) of their interpolant, ``(n, n)``, and of its
+    antiderivative from ``u = -1``, ``(n, n + 1)``.
+
+    The interpolant is the Legendre series through the nodes (coefficients
+    ``(2k + 1)/2 sum_i w_i P_k(x_i) f_i``), rewritten in powers of ``u`` so
+    that evaluating it is Horner's rule (a short elementwise chain that XLA
+    fuses) instead of the three-term recurrence: a third fewer operations in
+    a half step, and so a quicker compile. Numpy arrays (program constants).
+    """
     x, w = np.polynomial.legendre.leggauss(n)
     V = np.stack([np.polynomial.legendre.Legendre.basis(k)(x) for k in range(n)])
-    return jnp.asarray((2 * np.arange(n)[:, None] + 1) / 2 * w[None, :] * V)
+    to_legendre = (2 * np.arange(n)[:, None] + 1) / 2 * w[None, :] * V          # (k, i)
+    powers = np.zeros((n, n))                                                    # (k, j)
+    for k in range(n):
+        c = np.polynomial.legendre.leg2poly(np.eye(n)[k])
+        powers[k, :len(c)] = c
+    rate = to_legendre.T @ powers                                                # (i, j)
+    j = np.arange(n)
+    anti = np.zeros((n, n + 1))
+    anti[:, 1:] = rate / (j + 1)
+    anti[:, 0] = -(rate * (-1.0) ** (j + 1) / (j + 1)).sum(axis=1)
+    return rate, anti
 
 
 class _Law(NamedTuple):
@@ -93,25 +114,19 @@ class _Quad(NamedTuple):
     w2: jnp.ndarray      # (S, N) omega^2 at the nodes
     a: jnp.ndarray       # (S,)
     b: jnp.ndarray       # (S,)
-    coef: jnp.ndarray    # (S, N) Legendre coefficients of 1/omega per sub-interval
+    rate: tuple          # N x (S,) power-series coefficients (in u, from u^0) of the interpolant of 1/omega
+    anti: tuple          # N + 1 x (S,) the same of its antiderivative from u = -1
 
     def time_to(self, theta):
         """Duration from the range's start to ``theta``, and d/dtheta of it."""
-        n = self.coef.shape[1]
         half = 0.5 * (self.b - self.a)
         safe = jnp.where(half > 0, half, 1.0)
         u = jnp.clip((theta - 0.5 * (self.a + self.b)) / safe, -1.0, 1.0)
-        c = [self.coef[:, k] for k in range(n)]
-        # Legendre recurrence; the antiderivative of P_k from -1 is (P_{k+1} - P_{k-1}) / (2k + 1).
-        p_prev, p_cur = jnp.ones_like(u), u
-        anti = c[0] * (u + 1.0)
-        rate = c[0] + c[1] * u
-        for k in range(1, n):
-            p_next = ((2 * k + 1) * u * p_cur - k * p_prev) / (k + 1)
-            anti = anti + c[k] * (p_next - p_prev) / (2 * k + 1)
-            if k + 1 < n:
-                rate = rate + c[k + 1] * p_next
-            p_prev, p_cur = p_cur, p_next
+        anti, rate = self.anti[-1], self.rate[-1]
+        for c in self.anti[-2::-1]:      # Horner: elementwise, fuses into one loop
+            anti = anti * u + c
+        for c in self.rate[-2::-1]:
+            rate = rate * u + c
         inside = (theta >= self.a) & (theta <= self.b) & (half > 0)
         n_in = jnp.maximum(jnp.sum(inside), 1)
         return jnp.sum(half * anti), jnp.sum(jnp.where(inside, rate, 0.0)) / n_in
@@ -125,8 +140,13 @@ def _quadrature(lo, hi, law: _Law, n: int, interp: bool = False) -> _Quad:
     w2 = law.omega_sq(th)
     inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
     total = jnp.sum(half[:, None] * w[None, :] * inv)
-    coef = jnp.sum(inv[:, None, :] * _legendre_matrix(n)[None], axis=-1) if interp else None
-    return _Quad(total, th, w2, a, b, coef)
+    rate = anti = None
+    if interp:
+        to_rate, to_anti = _interpolant_matrices(n)
+        # (sums of products rather than matrix products: they fuse with the rest)
+        rate = jnp.unstack(jnp.sum(inv[:, :, None] * to_rate[None], axis=1), axis=1)
+        anti = jnp.unstack(jnp.sum(inv[:, :, None] * to_anti[None], axis=1), axis=1)
+    return _Quad(total, th, w2, a, b, rate, anti)
 
 
 def _min_omega_sq(lo, hi, w2_hi, law: _Law, q: _Quad):

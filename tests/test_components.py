@@ -222,3 +222,23 @@ def test_analysis_and_sweeps_install_inside_the_package(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path)
     assert out.returncode == 0, out.stderr
+
+
+# --- the half step's interpolant ----------------------------------------------
+
+@pytest.mark.parametrize("n", [4, 12, 16])
+def test_half_step_interpolant_is_the_legendre_series_through_the_nodes(n):
+    """The power-series coefficients (Horner's rule) of the interpolant of the
+    integrand and of its antiderivative from -1 equal numpy's Legendre fit
+    through the Gauss nodes and its integral."""
+    from locad_jax import halfstep
+    x, _ = np.polynomial.legendre.leggauss(n)
+    f = 1.0 / np.sqrt(1.2 + 0.5 * np.cos(x) - 0.3 * x)
+    rate, anti = halfstep._interpolant_matrices(n)
+    leg = np.polynomial.legendre.legfit(x, f, n - 1)
+    u = np.linspace(-1.0, 1.0, 9)
+    np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, f @ rate),
+                               np.polynomial.legendre.legval(u, leg), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, f @ anti),
+                               np.polynomial.legendre.legval(u, np.polynomial.legendre.legint(leg, lbnd=-1)),
+                               rtol=0, atol=1e-12)

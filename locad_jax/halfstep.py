@@ -12,23 +12,27 @@ are belt-schedule knots (``a`` changes), the devices' switch-on times and
 their instantaneous impulses (at an impulse of size ``m`` the speed jumps,
 ``omega_c -> omega_c + m``, and the energy integral restarts from there);
 the device forces follow :mod:`locad_jax.devices.base` (torque, potential,
-kinks, switch-on, optional impulses), whatever the device. A half step is split into a fixed,
-static number of such segments (``Config.segments``; two or more before the
-last share one ``lax.scan`` body, so the program does not grow with them), each integrated with
-Gauss-Legendre quadrature (split at the forces' kinks), and
-an event inside a segment is located by Newton's method in theta on the
+kinks, switch-on, optional impulses), whatever the device. A half step is a
+loop over at most a static number of such segments (``Config.segments``), each
+integrated with Gauss-Legendre quadrature (split at the forces' kinks); an
+event inside a segment is located by Newton's method in theta on the
 polynomial interpolant of the integrand through the quadrature nodes (a
-power series in the node coordinate, evaluated by Horner's rule). All work
-is fixed-size, so the function is smooth, vmappable and differentiable.
+power series in the node coordinate, evaluated by Horner's rule). The loop
+is a ``lax.while_loop`` that stops once the target angle is reached (under
+``vmap``, once every participant has reached it): most half steps hold no
+event and cost one segment. The work per segment is fixed-size, so the
+function is vmappable and differentiable.
 
-Reverse mode: transposing this unrolled, branch-free program is what makes
-``jax.grad`` through a stride slow to compile (minutes, against seconds for
-forward mode). With ``config.half_step_jacobian`` the half step carries its
-own derivative rule instead: the Jacobian of its outputs with respect to its
-perturbed inputs, by forward mode on the primal values, times the tangents.
-Under ``jax.grad`` the Jacobian is part of the forward pass and only the small
-product is transposed. The values are the same; only the derivative's route
-differs (:mod:`locad_jax.differentiable` turns it on in reverse mode).
+Derivatives: the half step carries its own forward-mode rule, because a while
+loop cannot be transposed. By default the rule is plain forward mode through
+the same segments as a ``lax.scan`` over all of them (equal values; under
+``jax.grad`` it is transposed like any program). With
+``config.half_step_jacobian`` the rule is instead the Jacobian of the outputs
+with respect to the perturbed inputs, by forward mode on the primal values,
+times the tangents: under ``jax.grad`` the Jacobian is part of the forward
+pass and only that small product is transposed, which keeps reverse-mode
+programs quick to compile (:mod:`locad_jax.differentiable` turns it on in
+reverse mode). The values are the same either way.
 """
 
 import functools
@@ -132,7 +136,7 @@ class _Quad(NamedTuple):
         return jnp.sum(half * anti), jnp.sum(jnp.where(inside, rate, 0.0)) / n_in
 
 
-def _quadrature(lo, hi, law: _Law, n: int, interp: bool = False) -> _Quad:
+def _quadrature(lo, hi, law: _Law, n: int) -> _Quad:
     x, w = _gauss(n)
     a, b = _edges(lo, hi, law)
     half = 0.5 * (b - a)
@@ -140,12 +144,9 @@ def _quadrature(lo, hi, law: _Law, n: int, interp: bool = False) -> _Quad:
     w2 = law.omega_sq(th)
     inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
     total = jnp.sum(half[:, None] * w[None, :] * inv)
-    rate = anti = None
-    if interp:
-        to_rate, to_anti = _interpolant_matrices(n)
-        # (sums of products rather than matrix products: they fuse with the rest)
-        rate = jnp.unstack(jnp.sum(inv[:, :, None] * to_rate[None], axis=1), axis=1)
-        anti = jnp.unstack(jnp.sum(inv[:, :, None] * to_anti[None], axis=1), axis=1)
+    to_rate, to_anti = _interpolant_matrices(n)
+    rate = jnp.unstack(inv @ to_rate, axis=1)
+    anti = jnp.unstack(inv @ to_anti, axis=1)
     return _Quad(total, th, w2, a, b, rate, anti)
 
 
@@ -163,7 +164,10 @@ def _locate(lo, hi, dt, law: _Law, q: _Quad, iters: int):
     th = jnp.clip(lo + om * dt + 0.5 * law.accel(lo) * dt * dt, lo, hi)
     for _ in range(iters):
         t, rate = q.time_to(th)
-        th = jnp.clip(th - (t - dt) / rate, lo, hi)
+        # rate = 0 only on an empty range (a finished half step): no step, and no NaN
+        # in the derivative of the discarded result
+        ok = rate > 0
+        th = jnp.clip(th - jnp.where(ok, (t - dt) / jnp.where(ok, rate, 1.0), 0.0), lo, hi)
     return th
 
 
@@ -193,28 +197,37 @@ def half_step(theta0, omega0, t0, theta1, belt: int, schedule: sch.BeltSchedule,
       belt: belt under the stance foot (0 or 1), static.
       schedule: belt schedule.
       forces: device stance forces (each acting from its ``switch_on`` time).
-      config: static configuration (``segments``, ``nodes``, ``newton_iters``).
+      config: static configuration (``segments``, ``nodes``, ``newton_iters``,
+        ``half_step_jacobian``).
 
     Returns:
       A :class:`HalfStep`.
     """
-    if config.half_step_jacobian:
-        return _dense(theta0, omega0, t0, theta1, belt, schedule, tuple(forces), config)
-    return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config)
+    return _half_step(theta0, omega0, t0, theta1, belt, schedule, tuple(forces), config)
 
 
-def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
+def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config,
+               loop: str = "while") -> HalfStep:
+    """The half step as a loop over at most ``config.half_step_segments`` segments.
+
+    ``loop="while"`` stops as soon as the target angle is reached (under
+    ``vmap``: when every participant has reached it), so a half step without an
+    event costs one segment; ``"scan"`` always runs all of them (the same
+    values: a finished half step is left unchanged), which reverse mode can
+    transpose.
+    """
     n_seg = config.half_step_segments
     fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
     state = _Segments(theta0, omega0 * omega0, t0, t0, jnp.zeros_like(t0), fallen, fallen)
     seg = functools.partial(_segment, theta1=theta1, belt=belt, schedule=schedule,
                             forces=tuple(forces), config=config)
-    if n_seg > 2:   # the middle segments are one loop body: compile time independent of n_seg
-        state, _ = jax.lax.scan(lambda c, _: (seg(c, last=False), None), state, None,
-                                length=n_seg - 1)
-    elif n_seg == 2:
-        state = seg(state, last=False)
-    state = seg(state, last=True)
+    if loop == "while":
+        _, state = jax.lax.while_loop(lambda kc: (kc[0] < n_seg) & ~kc[1].done,
+                                      lambda kc: (kc[0] + 1, seg(kc[1], last=kc[0] == n_seg - 1)),
+                                      (jnp.asarray(0, jnp.int32), state))
+    else:
+        state, _ = jax.lax.scan(lambda c, k: (seg(c, last=k == n_seg - 1), None), state,
+                                jnp.arange(n_seg, dtype=jnp.int32))
     return HalfStep(t=state.t_c, omega=jnp.sqrt(jnp.maximum(state.w2_c, 0.0)), dy=state.dy,
                     fallen=state.fallen)
 
@@ -231,43 +244,40 @@ class _Segments(NamedTuple):
     done: jnp.ndarray      # reached theta1 (or fell)
 
 
-def _segment(c: _Segments, theta1, belt, schedule, forces, config, last: bool) -> _Segments:
-    """Integrate from ``c.theta_c`` to ``theta1`` or to the next event, whichever comes first."""
+def _segment(c: _Segments, theta1, belt, schedule, forces, config, last) -> _Segments:
+    """Integrate from ``c.theta_c`` to ``theta1`` or to the next event, whichever comes
+    first; in the ``last`` segment (() bool) events are ignored and ``theta1`` is reached."""
     theta_c, w2_c, t_c, t_phase, dy, fallen, done = c
     impulsive = [f for f in forces if hasattr(f, "next_impulse")]
     a = sch.accel(schedule, t_phase, belt)
     on = tuple((t_phase >= f.switch_on).astype(t_c.dtype) for f in forces)
     law = _Law(theta_c, w2_c, a, tuple(forces), on)
-    q = _quadrature(theta_c, theta1, law, config.nodes, interp=not last)
+    q = _quadrature(theta_c, theta1, law, config.nodes)
     t_full = q.total
     w2_full = law.omega_sq(theta1)
     fell_full = ~(_min_omega_sq(theta_c, theta1, w2_full, law, q) > 0.0)
-    if last:
-        finish, theta_s, t_s, fell, w2_s = ~done, theta1, t_full, fell_full, w2_full
-        t_ev = t_phase
-    else:
-        t_ev = sch.next_knot(schedule, t_phase)
-        for f in forces:
-            t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
-        kicks = [f.next_impulse(t_phase) for f in impulsive]
-        for t_k, _ in kicks:
-            t_ev = jnp.minimum(t_ev, t_k)
-        gap = t_ev - t_c
-        event = fell_full | (t_full > gap)
-        theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q, config.newton_iters)
-        t_part, _ = q.time_to(theta_ev)
-        w2_ev = law.omega_sq(theta_ev)
-        fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
-        theta_s = jnp.where(event, theta_ev, theta1)
-        w2_s = jnp.where(event, w2_ev, w2_full)
-        t_s = jnp.where(event, t_part, t_full)
-        fell = jnp.where(event, fell_part, fell_full)
-        finish = ~done & ~event
-        # An impulse at the event: the speed jumps (theta is continuous).
-        hit = event & ~fell
-        for t_k, size in kicks:
-            om = jnp.sqrt(jnp.maximum(w2_s, 0.0)) + size
-            w2_s = jnp.where(hit & (t_k == t_ev), om * om, w2_s)
+    t_ev = sch.next_knot(schedule, t_phase)
+    for f in forces:
+        t_ev = jnp.where(t_phase < f.switch_on, jnp.minimum(t_ev, f.switch_on), t_ev)
+    kicks = [f.next_impulse(t_phase) for f in impulsive]
+    for t_k, _ in kicks:
+        t_ev = jnp.minimum(t_ev, t_k)
+    gap = t_ev - t_c
+    event = ~last & (fell_full | (t_full > gap))
+    theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q, config.newton_iters)
+    t_part, _ = q.time_to(theta_ev)
+    w2_ev = law.omega_sq(theta_ev)
+    fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
+    theta_s = jnp.where(event, theta_ev, theta1)
+    w2_s = jnp.where(event, w2_ev, w2_full)
+    t_s = jnp.where(event, t_part, t_full)
+    fell = jnp.where(event, fell_part, fell_full)
+    finish = ~done & ~event
+    # An impulse at the event: the speed jumps (theta is continuous).
+    hit = event & ~fell
+    for t_k, size in kicks:
+        om = jnp.sqrt(jnp.maximum(w2_s, 0.0)) + size
+        w2_s = jnp.where(hit & (t_k == t_ev), om * om, w2_s)
     active = ~done
     v0 = sch.speed(schedule, t_c, belt)
     dy = dy + jnp.where(active, v0 * t_s + 0.5 * a * t_s * t_s, 0.0)
@@ -279,36 +289,46 @@ def _segment(c: _Segments, theta1, belt, schedule, forces, config, last: bool) -
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4, 7))
-def _dense(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
-    return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config)
+def _half_step(theta0, omega0, t0, theta1, belt, schedule, forces, config) -> HalfStep:
+    return _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config, loop="while")
 
 
-def _dense_jvp(belt, config, primals, tangents):
-    """Tangents of (t, omega, dy) as (explicit Jacobian by forward mode) x (input tangents)."""
+def _half_step_jvp(belt, config, primals, tangents):
+    """Tangents of (t, omega, dy): plain forward mode through the scan over segments
+    (transposable), or with ``config.half_step_jacobian`` the explicit Jacobian by
+    forward mode times the input tangents (only that product is transposed)."""
     is_zero = lambda x: isinstance(x, jax.custom_derivatives.SymbolicZero)  # noqa: E731
     leaves, tree = jax.tree_util.tree_flatten(primals)
     t_leaves = jax.tree_util.tree_leaves(tangents, is_leaf=is_zero)
     assert len(t_leaves) == len(leaves), "one tangent per input leaf"
     live = [i for i, t in enumerate(t_leaves) if not is_zero(t)]
+    float0 = lambda out: np.zeros(np.shape(out.fallen), jax.dtypes.float0)  # noqa: E731
     if not live:
         out = _integrate(*primals[:4], belt, *primals[4:], config)
         zero = jnp.zeros_like(out.t)
-        return out, HalfStep(zero, zero, zero, np.zeros(np.shape(out.fallen), jax.dtypes.float0))
+        return out, HalfStep(zero, zero, zero, float0(out))
 
-    def run(*xs):
+    def run(*xs, loop):
         full = list(leaves)
         for i, x in zip(live, xs):
             full[i] = x
         th0, om0, t0, th1, schedule, forces = jax.tree_util.tree_unflatten(tree, full)
-        out = _integrate(th0, om0, t0, th1, belt, schedule, forces, config)
+        return _integrate(th0, om0, t0, th1, belt, schedule, forces, config, loop=loop)
+
+    x_live = tuple(leaves[i] for i in live)
+    if not config.half_step_jacobian:
+        out, tan = jax.jvp(functools.partial(run, loop="scan"), x_live,
+                           tuple(t_leaves[i] for i in live))
+        return out, tan._replace(fallen=float0(out))
+
+    def stacked(*xs):
+        out = run(*xs, loop="while")
         return jnp.stack([out.t, out.omega, out.dy]), out
 
-    jacs, out = jax.jacfwd(run, argnums=tuple(range(len(live))), has_aux=True)(
-        *(leaves[i] for i in live))
+    jacs, out = jax.jacfwd(stacked, argnums=tuple(range(len(live))), has_aux=True)(*x_live)
     tan = sum(jnp.tensordot(J, t_leaves[i], axes=jnp.ndim(leaves[i]))
               for J, i in zip(jacs, live))
-    fallen_dot = np.zeros(np.shape(out.fallen), jax.dtypes.float0)
-    return out, HalfStep(tan[0], tan[1], tan[2], fallen_dot)
+    return out, HalfStep(tan[0], tan[1], tan[2], float0(out))
 
 
-_dense.defjvp(_dense_jvp, symbolic_zeros=True)
+_half_step.defjvp(_half_step_jvp, symbolic_zeros=True)

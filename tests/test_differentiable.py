@@ -141,6 +141,28 @@ def test_half_step_jacobian_rule_equals_autodiff():
     np.testing.assert_allclose(float(g1), float(gp["omega0"]), rtol=1e-12)
 
 
+def test_half_step_while_loop_equals_the_scan_and_differentiates_through_finished_segments():
+    """The half step's value comes from a while loop that stops at the target angle
+    (one segment without an event); its derivative from the scan over all
+    segments, whose segments after the end are empty. Same values bitwise, and a
+    finite reverse-mode derivative equal to central differences."""
+    sched = lj.schedule.make_schedule([[0.0, -0.35, -0.35]])
+    cfg = lj.Config(segments=3)
+    args = (jnp.asarray(-0.3), jnp.asarray(0.33), jnp.asarray(0.2), jnp.asarray(0.0))
+    outs = [halfstep._integrate(*args, 0, sched, (), cfg, loop=loop) for loop in ("while", "scan")]
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    def t_end(omega0):
+        return halfstep.half_step(args[0], omega0, args[2], args[3], 0, sched, (), cfg).t
+
+    g = float(jax.grad(t_end)(args[1]))
+    h = 1e-6
+    fd = float((t_end(args[1] + h) - t_end(args[1] - h)) / (2 * h))
+    assert np.isfinite(g) and g < 0.0        # faster start, shorter half step
+    np.testing.assert_allclose(g, fd, rtol=1e-6)
+
+
 def test_config_half_step_jacobian_rejected():
     with pytest.raises(ValueError, match="half_step_jacobian"):
         lj.Config(half_step_jacobian=1)

@@ -59,7 +59,7 @@ def _interpolant_matrices(n: int):
     The interpolant is the Legendre series through the nodes (coefficients
     ``(2k + 1)/2 sum_i w_i P_k(x_i) f_i``), rewritten in powers of ``u`` so
     that evaluating it is Horner's rule (a short elementwise chain that XLA
-    fuses) instead of the three-term recurrence: a third fewer operations in
+    fuses) instead of the three-term recurrence: 30% fewer operations in
     a half step, and so a quicker compile. Numpy arrays (program constants).
     """
     x, w = np.polynomial.legendre.leggauss(n)

@@ -49,17 +49,21 @@ def test_step_at_default_masses_is_the_release_walker_bitwise():
         np.testing.assert_array_equal(getattr(o1, f), getattr(o2, f), err_msg=f)
 
 
-def test_learning_run_at_defaults_equals_the_release_bitwise():
-    """A short learning run (tied then split belts, memory and learner on) equals the
-    release's code (data written by tests/data/make_foot_mass_release.py from the commit
-    before this component), with the foot-mass group at its defaults set explicitly."""
+def test_learning_run_at_defaults_equals_the_release():
+    """A short learning run (tied then split belts, memory and learner on) with the
+    foot-mass group at its defaults set explicitly equals, bitwise, the run without
+    it, and equals the release's code (data written by
+    tests/data/make_foot_mass_release.py from the commit before this component) to
+    rounding: bitwise until the half step's event location was evaluated by Horner's
+    rule, which changed the last bits of the half steps that hold a belt knot."""
     make = _release_run()
     ref = np.load(os.path.join(DATA, "foot_mass_release.npz"))
     params = replace_params(lj.Params(), **cli.parse_sets(["body.foot_mass=0.05,0.05",
                                                            "body.added_mass=0,0"]))
-    got = make.run(params)
+    got, plain = make.run(params), make.run(lj.Params())
     for k in make.FIELDS:
-        np.testing.assert_array_equal(got[k], ref[k], err_msg=k)
+        np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
+        np.testing.assert_allclose(got[k], ref[k], rtol=1e-12, atol=1e-14, err_msg=k)
 
 
 # --- parameters, validation, context -------------------------------------------

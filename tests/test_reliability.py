@@ -7,6 +7,7 @@ so the whole module compiles only a few programs.
 import json
 import os
 import shlex
+import signal
 import subprocess
 import sys
 
@@ -275,7 +276,10 @@ def test_sigint_to_a_running_command(tmp_path):
     env = dict(os.environ, PYTHONPATH=ROOT, LOCAD_NO_COMPILE_CACHE="1")
     p = subprocess.Popen([sys.executable, "-m", "locad_jax.cli", "run", "classic-split-belt",
                           "--participants", "2", "--out", str(tmp_path / "o")], cwd=tmp_path,
-                         env=env, stderr=subprocess.PIPE, text=True)
+                         env=env, stderr=subprocess.PIPE, text=True,
+                         # a suite started in the background inherits SIGINT ignored; the
+                         # command under test must see it as a user's terminal sends it
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     buf = ""
     while "simulating" not in buf:
         ch = p.stderr.read(1)

@@ -6,7 +6,8 @@ Run with the code of the commit before the swing component (e530dd0) on the path
     PYTHONPATH=/tmp/base python tests/data/make_foot_mass_release.py
 
 ``tests/test_foot_mass.py`` replays the same run with the foot-mass group at
-its defaults and asserts bitwise equality.
+its defaults and asserts equality to rounding (bitwise until the half step's event
+location changed its rounding; the run without the group is the bitwise check).
 """
 
 import os

@@ -274,12 +274,15 @@ def test_ctrl_c_during_a_sweep_says_how_to_resume(monkeypatch, short, tmp_path, 
 @pytest.mark.slow
 def test_sigint_to_a_running_command(tmp_path):
     env = dict(os.environ, PYTHONPATH=ROOT, LOCAD_NO_COMPILE_CACHE="1")
-    p = subprocess.Popen([sys.executable, "-m", "locad_jax.cli", "run", "classic-split-belt",
-                          "--participants", "2", "--out", str(tmp_path / "o")], cwd=tmp_path,
-                         env=env, stderr=subprocess.PIPE, text=True,
-                         # a suite started in the background inherits SIGINT ignored; the
-                         # command under test must see it as a user's terminal sends it
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # A suite started in the background inherits SIGINT ignored, and so would the child;
+    # with a handler here, the child starts with the default, as from a terminal.
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "locad_jax.cli", "run", "classic-split-belt",
+                              "--participants", "2", "--out", str(tmp_path / "o")],
+                             cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, before)
     buf = ""
     while "simulating" not in buf:
         ch = p.stderr.read(1)

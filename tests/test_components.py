@@ -15,7 +15,7 @@ import pytest
 
 import locad_jax as lj
 from locad_jax import constants as C
-from locad_jax import devices, strides
+from locad_jax import devices, halfstep, strides
 from locad_jax.devices import delayed
 from locad_jax.params import as_arrays
 
@@ -231,7 +231,6 @@ def test_half_step_interpolant_is_the_legendre_series_through_the_nodes(n):
     """The power-series coefficients (Horner's rule) of the interpolant of the
     integrand and of its antiderivative from -1 equal numpy's Legendre fit
     through the Gauss nodes and its integral."""
-    from locad_jax import halfstep
     x, _ = np.polynomial.legendre.leggauss(n)
     f = 1.0 / np.sqrt(1.2 + 0.5 * np.cos(x) - 0.3 * x)
     rate, anti = halfstep._interpolant_matrices(n)

@@ -317,9 +317,8 @@ def _half_step_jvp(belt, config, primals, tangents):
 
     x_live = tuple(leaves[i] for i in live)
     if not config.half_step_jacobian:
-        out, tan = jax.jvp(functools.partial(run, loop="scan"), x_live,
-                           tuple(t_leaves[i] for i in live))
-        return out, tan._replace(fallen=float0(out))
+        return jax.jvp(functools.partial(run, loop="scan"), x_live,
+                       tuple(t_leaves[i] for i in live))
 
     def stacked(*xs):
         out = run(*xs, loop="while")

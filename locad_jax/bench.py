@@ -10,12 +10,21 @@ ratio to the authors' release under GNU Octave (:data:`RELEASE_S_PER_STRIDE`
 per stride for one participant): the speed-up factor. The device (kind,
 platform, count) and the float type are printed and in every JSON row.
 
+One participant runs through :func:`locad_jax.simulation.simulate` (what one
+participant's run is), larger sizes through ``simulate_population``. On a CPU
+the population is split over one host device per core (``--devices``,
+default: the cores this process may use; :func:`locad_jax.simulation.row_sharding`),
+so that every core runs its own rows; ``--devices 1`` gives the one-device
+figures. (Unless ``XLA_FLAGS`` already sets
+``--xla_force_host_platform_device_count``, which is then left alone.)
+
     python -m locad_jax.bench [--sizes 1 64 256 1024] [--strides 3950] [--repeats 3] [--json]
     python -m locad_jax.bench --sizes 10000 --strides 4000 --record J --every 10 --repeats 1
 """
 
 import argparse
 import json
+import os
 import platform
 import resource
 import statistics
@@ -26,7 +35,7 @@ import jax
 from .config import Config
 from .params import Params
 from .protocols import CLASSIC_SPLIT_BELT
-from .simulation import participant_keys, simulate_population
+from .simulation import participant_keys, simulate, simulate_population
 
 
 #: The authors' release under GNU Octave: seconds per stride for one participant (measured).
@@ -60,6 +69,21 @@ def speedup(participant_strides_per_s: float) -> float:
     return participant_strides_per_s * RELEASE_S_PER_STRIDE
 
 
+def use_cpu_devices(n: int | None = None) -> None:
+    """Split CPU work over ``n`` host devices (default: one per usable core).
+
+    Must run before JAX starts its backend; with ``--xla_force_host_platform_device_count``
+    in ``XLA_FLAGS`` it does nothing.
+    """
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    if n is None:
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if n < 1:
+        raise ValueError(f"devices={n}: must be >= 1")
+    jax.config.update("jax_num_cpu_devices", n)
+
+
 def run(sizes, n_strides: int, repeats: int = 3,
         record=("J", "theta_end", "stance_time", "fallen"), every: int = 1):
     schedule = CLASSIC_SPLIT_BELT.schedule()
@@ -67,13 +91,19 @@ def run(sizes, n_strides: int, repeats: int = 3,
     rows = []
     for n in sizes:
         keys = participant_keys(0, n)
+
+        def once():
+            if n == 1:
+                return simulate(keys[0], Params(), schedule, config)
+            return simulate_population(keys, Params(), schedule, config)
+
         _COMPILE_S.clear()
-        jax.block_until_ready(simulate_population(keys, Params(), schedule, config))
+        jax.block_until_ready(once())
         compile_s = sum(_COMPILE_S)
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            res = jax.block_until_ready(simulate_population(keys, Params(), schedule, config))
+            res = jax.block_until_ready(once())
             walls.append(time.perf_counter() - t0)
         wall = min(walls)
         rows.append({
@@ -99,7 +129,10 @@ def main(argv=None):
                     help="records kept (fewer: less memory)")
     ap.add_argument("--every", type=int, default=1, help="keep every k-th stride")
     ap.add_argument("--json", action="store_true", help="end with a JSON list of the rows")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="CPU devices to split a population over (default: one per core)")
     args = ap.parse_args(argv)
+    use_cpu_devices(args.devices)
     info = device_info()
     print(f"classic split belt, {args.strides} strides, {info['dtype']}, "
           f"{info['device_kind']} ({info['device_platform']}, {info['device_count']} "

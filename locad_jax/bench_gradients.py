@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compiler
 from . import differentiable as D
 from . import measures
 from .config import Config
@@ -84,7 +85,7 @@ def roughness(n, lr, grid, width, participants, temperature, seed=0):
                              config=_config(n, temperature), seed=seed,
                              participants=participants, mode="forward")
     t0, c0 = time.perf_counter(), time.process_time()
-    v, g = jax.block_until_ready(jax.jit(jax.vmap(gf.fun))(jnp.asarray(rates)[:, None]))
+    v, g = jax.block_until_ready(compiler.jit(jax.vmap(gf.fun))(jnp.asarray(rates)[:, None]))
     elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     v, g = np.asarray(v), np.asarray(g)[:, 0]
     fd = np.diff(v) / np.diff(rates)

@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compiler
 from . import constants as C
 from . import noise as noise_mod
 from . import schedule as sch
@@ -316,7 +317,7 @@ def gradient_function(objective: Callable, names, *, schedule, config: Config = 
             return v, grad
     else:
         fun = jax.value_and_grad(functools.partial(value, checkpointed=True))
-    return GradientFunction(jax.jit(fun), jax.jit(functools.partial(value, checkpointed=False)),
+    return GradientFunction(compiler.jit(fun), compiler.jit(functools.partial(value, checkpointed=False)),
                             x0, names, labels, shapes, mode, int(block), config)
 
 

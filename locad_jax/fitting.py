@@ -303,9 +303,9 @@ def _loss_and_grad_flat(z, arrays, static):
 
 
 def _jit():
-    import jax
+    from . import compiler
 
-    return jax.jit(_loss_and_grad_flat, static_argnames=("static",))
+    return compiler.jit(_loss_and_grad_flat, static_argnames=("static",))
 
 
 class _Lazy:

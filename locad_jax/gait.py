@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compiler
 from . import constants as C
 from . import learner, objective, schedule as sch, strides
 from .config import Config, _is_concrete, resolve
@@ -129,7 +130,7 @@ def stride_outputs(state, p, v_belts=None, params: Params = Params(), config: Co
                      config)
 
 
-_walk_jit = jax.jit(strides.walk, static_argnames=("config",))
+_walk_jit = compiler.jit(strides.walk, static_argnames=("config",))
 
 
 def _x_map(x, p, schedule, params, config, t):
@@ -205,7 +206,7 @@ def _newton(x0, p, schedule, params, config, t, iterations, continuation, p0, v0
 # Jitted once per (config, iterations, continuation) and input shapes: every public function
 # below calls it, so that eager calls share one compiled Newton loop (110-230 s to compile on
 # the shared 2-core machine at load ~15).
-_newton_jit = jax.jit(_newton, static_argnames=("config", "iterations", "continuation"))
+_newton_jit = compiler.jit(_newton, static_argnames=("config", "iterations", "continuation"))
 
 
 class Gait(NamedTuple):
@@ -297,7 +298,7 @@ def periodic_gait(p, v_belts=None, params: Params = Params(), config: Config = C
     return Gait(jnp.concatenate([jnp.zeros(1, x.dtype), x]), res, res < TOLERANCE)
 
 
-_x_map_jit = jax.jit(_x_map, static_argnames=("config",))
+_x_map_jit = compiler.jit(_x_map, static_argnames=("config",))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))

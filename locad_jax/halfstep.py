@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import schedule as sch
+from . import lazy, schedule as sch
 
 
 def _gauss(n: int):
@@ -116,9 +116,28 @@ class _Quad(NamedTuple):
     total: jnp.ndarray   # () duration over the whole range
     theta: jnp.ndarray   # (S, N) nodes
     w2: jnp.ndarray      # (S, N) omega^2 at the nodes
+    inv: jnp.ndarray     # (S, N) 1/omega at the nodes
     a: jnp.ndarray       # (S,)
     b: jnp.ndarray       # (S,)
-    rate: tuple          # N x (S,) power-series coefficients (in u, from u^0) of the interpolant of 1/omega
+
+
+def _quadrature(lo, hi, law: _Law, n: int) -> _Quad:
+    x, w = _gauss(n)
+    a, b = _edges(lo, hi, law)
+    half = 0.5 * (b - a)
+    th = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
+    w2 = law.omega_sq(th)
+    inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
+    total = jnp.sum(half[:, None] * w[None, :] * inv)
+    return _Quad(total, th, w2, inv, a, b)
+
+
+class _Interpolant(NamedTuple):
+    """The polynomial interpolant of 1/omega through a quadrature's nodes, on each sub-interval."""
+
+    a: jnp.ndarray       # (S,)
+    b: jnp.ndarray       # (S,)
+    rate: tuple          # N x (S,) power-series coefficients (in u, from u^0) of the interpolant
     anti: tuple          # N + 1 x (S,) the same of its antiderivative from u = -1
 
     def time_to(self, theta):
@@ -136,18 +155,10 @@ class _Quad(NamedTuple):
         return jnp.sum(half * anti), jnp.sum(jnp.where(inside, rate, 0.0)) / n_in
 
 
-def _quadrature(lo, hi, law: _Law, n: int) -> _Quad:
-    x, w = _gauss(n)
-    a, b = _edges(lo, hi, law)
-    half = 0.5 * (b - a)
-    th = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
-    w2 = law.omega_sq(th)
-    inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
-    total = jnp.sum(half[:, None] * w[None, :] * inv)
-    to_rate, to_anti = _interpolant_matrices(n)
-    rate = jnp.unstack(inv @ to_rate, axis=1)
-    anti = jnp.unstack(inv @ to_anti, axis=1)
-    return _Quad(total, th, w2, a, b, rate, anti)
+def _interpolant(q: _Quad) -> _Interpolant:
+    to_rate, to_anti = _interpolant_matrices(q.inv.shape[-1])
+    return _Interpolant(q.a, q.b, jnp.unstack(q.inv @ to_rate, axis=1),
+                        jnp.unstack(q.inv @ to_anti, axis=1))
 
 
 def _min_omega_sq(lo, hi, w2_hi, law: _Law, q: _Quad):
@@ -158,12 +169,12 @@ def _min_omega_sq(lo, hi, w2_hi, law: _Law, q: _Quad):
     return jnp.minimum(ends, jnp.min(jnp.where(inside, q.w2, jnp.inf)))
 
 
-def _locate(lo, hi, dt, law: _Law, q: _Quad, iters: int):
+def _locate(lo, hi, dt, law: _Law, f: _Interpolant, iters: int):
     """Angle in [lo, hi] reached after time ``dt``: Newton on the interpolated duration."""
     om = jnp.sqrt(jnp.maximum(law.w2_c, 1e-300))
     th = jnp.clip(lo + om * dt + 0.5 * law.accel(lo) * dt * dt, lo, hi)
     for _ in range(iters):
-        t, rate = q.time_to(th)
+        t, rate = f.time_to(th)
         # rate = 0 only on an empty range (a finished half step): no step, and no NaN
         # in the derivative of the discarded result
         ok = rate > 0
@@ -220,7 +231,7 @@ def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config,
     fallen = ~(omega0 > 0.0) | ~(theta1 > theta0)
     state = _Segments(theta0, omega0 * omega0, t0, t0, jnp.zeros_like(t0), fallen, fallen)
     seg = functools.partial(_segment, theta1=theta1, belt=belt, schedule=schedule,
-                            forces=tuple(forces), config=config)
+                            forces=tuple(forces), config=config, lazy_events=loop == "while")
     if loop == "while":
         _, state = jax.lax.while_loop(lambda kc: (kc[0] < n_seg) & ~kc[1].done,
                                       lambda kc: (kc[0] + 1, seg(kc[1], last=kc[0] == n_seg - 1)),
@@ -244,9 +255,12 @@ class _Segments(NamedTuple):
     done: jnp.ndarray      # reached theta1 (or fell)
 
 
-def _segment(c: _Segments, theta1, belt, schedule, forces, config, last) -> _Segments:
+def _segment(c: _Segments, theta1, belt, schedule, forces, config, last,
+             lazy_events=False) -> _Segments:
     """Integrate from ``c.theta_c`` to ``theta1`` or to the next event, whichever comes
-    first; in the ``last`` segment (() bool) events are ignored and ``theta1`` is reached."""
+    first; in the ``last`` segment (() bool) events are ignored and ``theta1`` is reached.
+    With ``lazy_events`` the event is located only where there is one
+    (:func:`locad_jax.lazy.when`; not transposable)."""
     theta_c, w2_c, t_c, t_phase, dy, fallen, done = c
     impulsive = [f for f in forces if hasattr(f, "next_impulse")]
     a = sch.accel(schedule, t_phase, belt)
@@ -264,10 +278,17 @@ def _segment(c: _Segments, theta1, belt, schedule, forces, config, last) -> _Seg
         t_ev = jnp.minimum(t_ev, t_k)
     gap = t_ev - t_c
     event = ~last & (fell_full | (t_full > gap))
-    theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, q, config.newton_iters)
-    t_part, _ = q.time_to(theta_ev)
-    w2_ev = law.omega_sq(theta_ev)
-    fell_part = ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0)
+
+    def at_event():      # where the segment ends at the event: its angle, time, speed, fall
+        f = _interpolant(q)
+        theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, f, config.newton_iters)
+        w2_ev = law.omega_sq(theta_ev)
+        return (theta_ev, f.time_to(theta_ev)[0], w2_ev,
+                ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0))
+
+    whole = (theta1, t_full, w2_full, fell_full)
+    theta_ev, t_part, w2_ev, fell_part = lazy.when(event & ~done, at_event, whole) if lazy_events \
+        else at_event()
     theta_s = jnp.where(event, theta_ev, theta1)
     w2_s = jnp.where(event, w2_ev, w2_full)
     t_s = jnp.where(event, t_part, t_full)

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import relax as rx, safe
+from . import lazy, linalg, relax as rx, safe
 
 #: Entries of the state used by the internal models: s without theta.
 STATE_DIMS = 4
@@ -55,50 +55,123 @@ def window_row(s, p_try, s_next, J_i):
     return jnp.concatenate([s[1:], p_try, s_next[1:], jnp.reshape(J_i, (1,))])
 
 
+class Moments(NamedTuple):
+    """Mean and centred second moment of the window's rows.
+
+    Kept up to date stride by stride (:func:`slide`): each stride replaces
+    one row, which changes the moments by a rank-3 correction in centred
+    coordinates, so no product over the whole window is formed again.
+    """
+
+    mean: jnp.ndarray     # (17,) mean row
+    m2: jnp.ndarray       # (17, 17) sum over rows of (r - mean)(r - mean)^T
+
+
+def moments(rows) -> Moments:
+    """The moments of ``rows`` (W, k), computed directly (two passes)."""
+    mean = jnp.mean(rows, axis=0)
+    c = rows - mean[None, :]
+    return Moments(mean, c.T @ c)
+
+
+def slide(m: Moments, old, new, rows) -> Moments:
+    """Moments of the window ``rows`` (W, k) after its row ``old`` (k,) was replaced
+    by ``new`` (k,); ``m`` are the moments before.
+
+    With ``a = new - mean``, ``b = old - mean`` and ``d = new - old``:
+    ``m2' = m2 + a a^T - b b^T - d d^T / W``, exact in exact arithmetic. Each
+    term is a difference from the window's mean, so its rounding is ``eps``
+    times the rows' spread about the mean, not their size. The update is
+    sensitive to error in the mean (to first order, times the rows' change),
+    so the new mean is the old one plus the mean of the rows' differences
+    from it (rounding ``eps`` of the mean once, not ``W`` times).
+    """
+    a, b, d = new - m.mean, old - m.mean, new - old
+    m2 = m.m2 + jnp.outer(a, a) - jnp.outer(b, b) - jnp.outer(d, d) / rows.shape[0]
+    return Moments(m.mean + jnp.mean(rows - m.mean[None, :], axis=0), m2)
+
+
+@jax.custom_jvp
+def refresh(m: Moments, rows, due) -> Moments:
+    """``moments(rows)`` where ``due`` (() bool), else ``m``.
+
+    The direct moments are computed only when due (:func:`locad_jax.lazy.when`:
+    under ``vmap`` when any participant is due; they share the stride index,
+    so all are due at the same strides). Its derivative is that of the select.
+    """
+    return lazy.when(due, lambda: moments(rows), m)
+
+
+@refresh.defjvp
+def _refresh_jvp(primals, tangents):
+    m, rows, due = primals
+    return jax.jvp(lambda m, rows: jax.tree_util.tree_map(
+        lambda x, y: jnp.where(due, x, y), moments(rows), m), (m, rows), tangents[:2])
+
+
 class LearnerState(NamedTuple):
     """State of the learner."""
 
     g: jnp.ndarray        # (8,) gradient estimate (0 until the window is full)
     window: Window
+    moments: Moments      # of window.rows
 
 
 def init(window: int) -> LearnerState:
     """Zero gradient and an empty window of ``window`` strides."""
     z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
-    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)))
+    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)), Moments(z(ROW), z(ROW, ROW)))
+
+
+def from_window(g, rows) -> LearnerState:
+    """A learner state with gradient ``g`` (8,) and window rows ``rows`` (W, 17)."""
+    return LearnerState(g, Window(rows), moments(rows))
+
+
+def fit(m: Moments, newest, n_z: int, valid=True):
+    """Least-squares coefficients of the last ``k - n_z`` columns on the first ``n_z``
+    (with an intercept), from the rows' moments.
+
+    The centring absorbs the constant column exactly; the regressors are
+    scaled to unit norm before the normal equations are solved by a
+    Cholesky factorisation (:func:`locad_jax.linalg.spd_solve`): fixed-size,
+    vmappable work whose error (~cond^2 eps, ~1e-8 relative at the collinear
+    strides after a split) is far below the learner's sensitivity.
+
+    Args:
+      m: moments of the rows (:class:`Moments`).
+      newest: (k,) the newest row (for its residual).
+      n_z: static number of regressors.
+      valid: () bool; where False (window not yet full) the fit is replaced
+        by a harmless identity system, so that no NaN enters gradients.
+
+    Returns:
+      ``(beta (n_z, m), intercept (m,), newest residual (m,))``.
+    """
+    zm, ym = m.mean[:n_z], m.mean[n_z:]
+    var = jnp.diagonal(m.m2)[:n_z]
+    pos = var > 0
+    scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+    lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
+    rhs = jnp.where(valid, m.m2[:n_z, n_z:] / scale[:, None], 0.0)
+    beta = linalg.spd_solve(lhs, rhs) / scale[:, None]
+    return beta, ym - zm @ beta, (newest[n_z:] - ym) - (newest[:n_z] - zm) @ beta
 
 
 def least_squares(Z, Y, valid=True, newest=-1):
-    """Least-squares coefficients of ``Y ~ Z beta + intercept``.
-
-    Columns are centred (this absorbs the constant column exactly) and
-    scaled to unit norm before the normal equations are solved by a
-    Cholesky factorisation: fixed-size, vmappable work whose error
-    (~cond^2 eps, ~1e-8 relative at the collinear strides after a split) is
-    far below the learner's sensitivity.
+    """Least-squares coefficients of ``Y ~ Z beta + intercept`` (:func:`fit` of their moments).
 
     Args:
       Z: (W, n) regressors (no constant column).
       Y: (W, m) targets.
-      valid: () bool; where False (window not yet full) the fit is replaced
-        by a harmless identity system, so that no NaN enters gradients.
+      valid: () bool (see :func:`fit`).
       newest: row of the newest record (for its residual).
 
     Returns:
       ``(beta (n, m), intercept (m,), newest residual (m,))``.
     """
-    zm, ym = jnp.mean(Z, axis=0), jnp.mean(Y, axis=0)
-    Zc, Yc = Z - zm[None, :], Y - ym[None, :]
-    scale = safe.norm(Zc, axis=0)
-    scale = jnp.where(scale > 0, scale, 1.0)
-    Zs = Zc / scale[None, :]
-    n = Z.shape[1]
-    gram = Zs.T @ jnp.concatenate([Zs, Yc], axis=1)          # (n, n + m)
-    lhs = jnp.where(valid, gram[:, :n], jnp.eye(n))
-    rhs = jnp.where(valid, gram[:, n:], 0.0)
-    factor = jax.scipy.linalg.cho_factor(lhs)
-    beta = jax.scipy.linalg.cho_solve(factor, rhs) / scale[:, None]
-    return beta, ym - zm @ beta, Yc[newest] - Zc[newest] @ beta
+    rows = jnp.concatenate([Z, Y], axis=1)
+    return fit(moments(rows), rows[newest], Z.shape[1], valid)
 
 
 def asymptotic_gradient(A, B, F, G, internal_model: bool):
@@ -110,31 +183,17 @@ def asymptotic_gradient(A, B, F, G, internal_model: bool):
     """
     if not internal_model:
         return G
-    z = jnp.linalg.solve((jnp.eye(A.shape[0]) - A).T, F)
+    z = linalg.small_solve((jnp.eye(A.shape[0]) - A).T, F)
     return B.T @ z + G
 
 
-def fit_and_gradient(hist_x, hist_p, hist_next_x, hist_J, internal_model: bool, valid=True,
-                     newest=-1):
-    """Fit the internal models on a window and return the gradient.
-
-    Args:
-      hist_x: (W, 4) states x_i; hist_p: (W, 8) tried controllers p_try,i;
-      hist_next_x: (W, 4) next states x_{i+1}; hist_J: (W,) sensed costs.
-      internal_model: static switch of :func:`asymptotic_gradient`.
-      valid: () bool, whether the window is full (see :func:`least_squares`).
-      newest: row of the newest stride in the window.
-
-    Returns:
-      ``(g (8,), newest residual of the J model)``.
-    """
-    nx = hist_x.shape[1]
-    Z = jnp.concatenate([hist_x, hist_p], axis=1)
-    Y = jnp.concatenate([hist_next_x, hist_J[:, None]], axis=1)
-    beta, _, res = least_squares(Z, Y, valid, newest)
+def model_gradient(beta, internal_model: bool):
+    """The gradient (8,) from the fitted coefficients ``beta`` (12, 5) of
+    ``[x_next | J]`` on ``[x | p]`` (:func:`asymptotic_gradient`)."""
+    nx = STATE_DIMS
     A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
     F, G = beta[:nx, nx], beta[nx:, nx]
-    return asymptotic_gradient(A, B, F, G, internal_model), res[nx]
+    return asymptotic_gradient(A, B, F, G, internal_model)
 
 
 def gradient_step(g, learning_rate, radius, relax: float = 0.0):
@@ -171,11 +230,14 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     """
     W = config.window
     pos = i % W
-    row = jnp.where(keep, state.window.rows[pos], window_row(s, p_try, s_next, J))
+    old = state.window.rows[pos]
+    row = jnp.where(keep, old, window_row(s, p_try, s_next, J))
     win = Window(jax.lax.dynamic_update_index_in_dim(state.window.rows, row, pos, 0))
+    # moments: slid every stride, computed afresh once the whole window has been replaced
+    mom = refresh(slide(state.moments, old, row, win.rows), win.rows, pos == W - 1)
     full = i + 1 > W
-    g_fit, resid = fit_and_gradient(win.x, win.p, win.x_next, win.J, config.internal_model,
-                                    full, pos)
+    beta, _, res = fit(mom, row, COL_X_NEXT.start, full)
+    g_fit, resid = model_gradient(beta, config.internal_model), res[STATE_DIMS]
     if config.prediction_error_gate:
         thr = params.prediction_error_threshold
         if config.relax:   # smooth gate on the scale of the threshold (an infinite one: open)
@@ -185,4 +247,4 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
             g_fit = g_fit * jnp.where(fin, keep, jnp.where(thr > 0, 1.0, 0.0))
         else:
             g_fit = jnp.where(jnp.abs(resid) > thr, 0.0, g_fit)
-    return LearnerState(jnp.where(full, g_fit, state.g), win), resid
+    return LearnerState(jnp.where(full, g_fit, state.g), win, mom), resid

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from . import compiler
 from . import constants as C
 from . import controller, devices, noise as noise_mod, schedule as sch, sensing, walker
 from .config import Config, resolve
@@ -51,7 +52,7 @@ def _step_batch(state, nom, t0, odd, sched, exo, config):
         u = controller.controls(sensing.Observation(s, s[1], s[1] + v), n, jnp.asarray(C.GAINS))
         forces = (devices.exoskeleton.triangle(ex),) if config.devices else ()
         return walker.step(s, u, t, odd, walker.Environment(sc, forces), n[3], config)
-    return jax.jit(jax.vmap(one))(state, nom, t0, sched, exo)
+    return compiler.jit(jax.vmap(one))(state, nom, t0, sched, exo)
 
 
 def replay_onestep(csv_path) -> pd.DataFrame:

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compiler
 from . import constants as C
 from . import noise as noise_mod
 from . import schedule as sch
@@ -84,7 +85,7 @@ def _single(key, params, schedule, p_default, carry, noise, config):
     return _run(key, params, schedule, p_default, carry, noise, config)
 
 
-_single_jit = jax.jit(_single, static_argnames=("config",))
+_single_jit = compiler.jit(_single, static_argnames=("config",))
 
 
 def init_population_carry(schedule, config: Config, n: int, p_default=None,
@@ -182,20 +183,50 @@ def simulate(key, params: Params = Params(), schedule=None, config: Config = Con
                        config=config)
 
 
-def _population(keys, params, schedule, p_default, carry, noise, *, config, axes_def, axes_leaves):
+def _population(keys, params, schedule, p_default, carry, noise, *, config, axes_def, axes_leaves,
+                mesh=None):
+    """The vmapped population; with a ``mesh``, each device runs its own rows
+    (``shard_map``): its loops stop on its own rows, with no step in lock with the others."""
     in_axes = jax.tree_util.tree_unflatten(axes_def, axes_leaves)
-    return jax.vmap(functools.partial(_single, config=config), in_axes=in_axes)(
-        keys, params, schedule, p_default, carry, noise)
+    run = jax.vmap(functools.partial(_single, config=config), in_axes=in_axes)
+    if mesh is not None:
+        from jax.sharding import PartitionSpec
+
+        rows = PartitionSpec(mesh.axis_names[0])
+        specs = jax.tree_util.tree_map(lambda a: PartitionSpec() if a is None else rows, in_axes,
+                                       is_leaf=lambda a: a is None)
+        run = jax.shard_map(run, mesh=mesh, in_specs=specs, out_specs=rows, check_vma=False)
+    return run(keys, params, schedule, p_default, carry, noise)
 
 
-_population_jit = jax.jit(_population, static_argnames=("config", "axes_def", "axes_leaves"))
+_population_jit = compiler.jit(_population, static_argnames=("config", "axes_def", "axes_leaves", "mesh"))
 
 
 def _in_axes(keys, params, schedule, carry, noise) -> tuple:
-    """vmap axes of ``_single``'s arguments in a population: 0 where batched."""
+    """vmap axes of ``_single``'s arguments in a population: 0 where batched.
+
+    A carry's stride index is shared when it is a scalar (:func:`_shared_index`).
+    """
+    carry_axes = None if carry is None else jax.tree_util.tree_map(lambda _: 0, carry)
+    if carry is not None and jnp.ndim(carry.i) == 0:
+        carry_axes = carry_axes._replace(i=None)
     return (None if keys is None else 0, batch_axes(params),
             sch.BeltSchedule(*(0 if jnp.ndim(schedule.t) == 2 else None,) * 2), None,
-            None if carry is None else 0, None if noise is None else 0)
+            carry_axes, None if noise is None else 0)
+
+
+def _shared_index(carry):
+    """``carry`` with its stride index as one scalar where every participant's is the same.
+
+    Participants walk in step (a fallen one's index goes on too), so they share
+    it unless carries of different runs were stacked. Shared, everything
+    indexed by it is the same for all: the learner's window is written in
+    place at one row, and its periodic refresh is a real branch.
+    """
+    if carry is None or jnp.ndim(carry.i) == 0:
+        return carry
+    i = np.asarray(carry.i)
+    return carry._replace(i=jnp.asarray(i[0], jnp.int32)) if (i == i[0]).all() else carry
 
 
 def simulate_population_traced(keys, params: Params, schedule: sch.BeltSchedule, config: Config,
@@ -265,6 +296,7 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
     schedule = _check_schedule(schedule, batch)
     config = resolve(config, schedule, params)
     params = as_arrays(params)
+    carry = _shared_index(carry)
     in_axes = _in_axes(keys, params, schedule, carry, noise)
     leaves, treedef = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
     sharding = row_sharding()
@@ -279,7 +311,8 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
         keys, params, schedule, _, carry, noise = rows(
             (keys, params, schedule, None, carry, noise), in_axes)
     res = _population_jit(keys, params, schedule, _p_default(p_default), carry, noise,
-                          config=config, axes_def=treedef, axes_leaves=tuple(leaves))
+                          config=config, axes_def=treedef, axes_leaves=tuple(leaves),
+                          mesh=None if sharding is None else sharding.mesh)
     return jax.tree_util.tree_map(lambda x: x[:batch], res) if pad else res
 
 

@@ -9,6 +9,7 @@ import functools
 
 import numpy as np
 
+from . import compiler
 from . import constants as C
 from .protocols import Protocol, phase_labels
 
@@ -147,7 +148,7 @@ def _derived_fn(leg_length: float):
 
     from . import measures
 
-    return jax.jit(jax.vmap(lambda r: measures.per_stride(r, leg_length)))
+    return compiler.jit(jax.vmap(lambda r: measures.per_stride(r, leg_length)))
 
 
 def population_table(records: dict, strides, protocol: Protocol | None = None,

@@ -34,6 +34,7 @@ from typing import Annotated, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from . import compiler
 from .spec import Spec
 
 FEATURES = ("midstance_speed", "step_length", "step_time")
@@ -129,4 +130,4 @@ def tied_kinematics(speeds=TIED_SPEEDS, n_strides: int = 150):
         _, f = jax.lax.scan(body, (c0.s, c0.t, c0.sensing), None, length=n_strides)
         return f[-1].mean(axis=0)
 
-    return np.asarray(jax.jit(jax.vmap(steady))(schedules))
+    return np.asarray(compiler.jit(jax.vmap(steady))(schedules))

@@ -36,7 +36,6 @@ parameters vary.
 
 from __future__ import annotations
 
-import functools
 import math
 import zlib
 from typing import NamedTuple
@@ -44,6 +43,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from . import compiler
 
 KINDS = ("lognormal", "normal", "truncnormal", "uniform")
 SYNTAX = ("lognormal:CV, normal:SD (or normal:PCT%), truncnormal:SD[:LO:HI], uniform:LO:HI "
@@ -248,7 +249,7 @@ def draw(keys, name: str, dist: Dist, nominal):
     return _draw(keys, jnp.asarray(nominal, jnp.float64), name, dist, spec.lo, spec.hi)
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3, 4, 5))
+@compiler.jit(static_argnums=(2, 3, 4, 5))
 def _draw(keys, nominal, name, dist, spec_lo, spec_hi):
     n = keys.shape[0]
     ks = jax.vmap(lambda k: draw_key(k, name))(keys)

@@ -62,7 +62,7 @@ def test_prediction_error_gate_relaxed():
     rng = np.random.default_rng(1)
     cfg = lj.Config(prediction_error_gate=True)
     rows = jnp.asarray(rng.normal(0, 1e-2, (cfg.window, learner.ROW)))
-    st = learner.LearnerState(jnp.zeros(8), learner.Window(rows))
+    st = learner.from_window(jnp.zeros(8), rows)
     s, s2 = jnp.asarray(rng.normal(0, 0.1, 5)), jnp.asarray(rng.normal(0, 0.1, 5))
     p = jnp.asarray(rng.normal(0, 0.1, 8))
     _, resid = _update(st, s, p, s2, lj.params.as_arrays(lj.Params()), cfg)

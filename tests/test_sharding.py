@@ -57,3 +57,27 @@ def test_two_host_devices_give_the_one_device_numbers_bitwise(tmp_path):
     assert set(two.files) == set(ours)
     for k in ours:   # the runner's blocks (one per device) and a padded population (3 -> 4 rows)
         np.testing.assert_array_equal(two[k], ours[k], err_msg=k)
+
+
+HANG = """
+import jax
+from locad_jax import Config, Params, participant_keys, simulate_population
+from locad_jax.protocols import CLASSIC_SPLIT_BELT
+res = simulate_population(participant_keys(0, 1024), Params(), CLASSIC_SPLIT_BELT.schedule(),
+                          Config(n_strides=40, record=("J",)))
+print(jax.local_device_count(), int(res.fallen.sum()), bool(jax.numpy.isfinite(res.records["J"]).all()))
+"""
+
+
+def test_a_large_population_on_two_host_devices_does_not_hang():
+    """1,024 rows on 2 CPU devices of a 2-core machine: jaxlib splits a LAPACK call of 512
+    factorisations over its thread pool and, with every pool thread waiting so, hung (before
+    :func:`locad_jax.linalg.spd_solve` cut the calls into chunks below its threshold)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    try:
+        out = subprocess.run([sys.executable, "-c", HANG], env=env, capture_output=True,
+                             text=True, timeout=240)
+    except subprocess.TimeoutExpired:
+        pytest.fail("1,024 participants on 2 host devices did not finish in 240 s (hang)")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["2", "0", "True"]

@@ -1,0 +1,66 @@
+"""How the model's programs are compiled: :func:`jit` with the package's XLA options.
+
+On a CPU, XLA hands reductions, dots and elementwise chains to YNNPACK
+(``xla_cpu_experimental_ynn_fusion_type``). The model's reductions are tiny
+(a window of 30 rows, a dozen quadrature nodes), and through YNNPACK they are
+slow: one mean over the learner's window took 1.5 ms of a 10.7 ms stride at
+1,024 participants. Without those fusions (XLA's own loops) the classic
+protocol runs 1.3-1.6x faster at 1,024 participants (README, "Speed"). The
+option applies to this package's programs only (per-program compiler
+options), only on a CPU, and only where the installed XLA knows it.
+"""
+
+import functools
+
+import jax
+
+#: XLA options of every program the package compiles on a CPU.
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+
+
+@functools.lru_cache(maxsize=None)
+def options() -> tuple:
+    """The options for the default backend, as ``(name, value)`` pairs: :data:`CPU_OPTIONS`
+    on a CPU whose XLA accepts them, else none."""
+    if jax.default_backend() != "cpu":
+        return ()
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=CPU_OPTIONS).lower(1.0).compile()
+    except Exception:                      # an XLA without the option
+        return ()
+    return tuple(CPU_OPTIONS.items())
+
+
+class _Jit:
+    """``jax.jit(fun, **kwargs)`` with :func:`options`, made on first use (so that
+    importing the package does not start JAX's backend). Called inside another
+    transformation (``jax.grad``, a user's ``jax.jit``: traced arguments), it is a
+    plain nested ``jax.jit``: the outer program's options apply."""
+
+    def __init__(self, fun, kwargs):
+        self._fun, self._kwargs = fun, kwargs
+        functools.update_wrapper(self, fun)
+
+    @functools.cached_property
+    def _jitted(self):
+        return jax.jit(self._fun, compiler_options=dict(options()) or None, **self._kwargs)
+
+    @functools.cached_property
+    def _nested(self):
+        return jax.jit(self._fun, **self._kwargs)
+
+    def __call__(self, *args, **kwargs):
+        traced = any(isinstance(x, jax.core.Tracer)
+                     for x in jax.tree_util.tree_leaves((args, kwargs)))
+        return (self._nested if traced else self._jitted)(*args, **kwargs)
+
+    def __getattr__(self, name):          # lower, trace, eval_shape, ...
+        return getattr(self._jitted, name)
+
+
+def jit(fun=None, **kwargs):
+    """:func:`jax.jit` with the package's compiler options; also a decorator
+    (``@jit(static_argnums=...)``)."""
+    if fun is None:
+        return lambda f: _Jit(f, kwargs)
+    return _Jit(fun, kwargs)

@@ -1,0 +1,88 @@
+"""The learner's window moments, kept up to date stride by stride, against a direct fit.
+
+The learner no longer forms the window's Gram matrix every stride: it slides
+the mean and centred second moment (:func:`locad_jax.learner.slide`). These
+tests bound the rounding this accumulates, on synthetic rows like the
+learner's (offset far larger than the spread, with jumps) and on a real run
+through the nearly collinear strides after the split, where the fit is
+worst conditioned and the gradient estimate largest.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locad_jax as lj
+from locad_jax import learner
+from locad_jax.protocols import CLASSIC_SPLIT_BELT
+
+
+def test_sliding_moments_stay_the_direct_ones_over_ten_thousand_strides():
+    """Rows like the learner's (offset 1, spread 1e-4) with a transient of 0.05, slid and
+    refreshed as the learner does: the second moment stays within 1e-11 of the direct one,
+    relative to its size, at every stride (the direct one's own error is ~1e-15)."""
+    rng = np.random.default_rng(0)
+    W, k, n = 30, learner.ROW, 10_000
+    rows = rng.normal(0, 1.0, k) + 1e-4 * rng.normal(size=(n + W, k))
+    rows[5000:5040] += 0.05 * rng.normal(size=(40, k))       # a transient, as at a split
+
+    def body(c, r):
+        ring, m, i = c
+        pos = i % W
+        new_ring = ring.at[pos].set(r)
+        m = learner.refresh(learner.slide(m, ring[pos], r, new_ring), new_ring, pos == W - 1)
+        direct = learner.moments(new_ring)
+        err = jnp.max(jnp.abs(m.m2 - direct.m2)) / jnp.max(jnp.abs(direct.m2))
+        return (new_ring, m, i + 1), (err, jnp.max(jnp.abs(m.mean - direct.mean)))
+
+    ring = jnp.zeros((W, k))
+    _, (err, mean_err) = jax.lax.scan(body, (ring, learner.moments(ring), 0), jnp.asarray(rows))
+    err, mean_err = np.asarray(err)[W:], np.asarray(mean_err)[W:]
+    print(f"max relative error of m2: {err.max():.1e}, of the mean: {mean_err.max():.1e}")
+    assert err.max() < 1e-11
+    assert mean_err.max() < 1e-14
+
+
+def test_least_squares_recovers_a_linear_model():
+    rng = np.random.default_rng(1)
+    Z = 3.0 + rng.normal(size=(40, 12))
+    beta = rng.normal(size=(12, 5))
+    Y = Z @ beta + np.arange(5.0) + 1e-9 * rng.normal(size=(40, 5))
+    b, c, res = learner.least_squares(jnp.asarray(Z), jnp.asarray(Y))
+    np.testing.assert_allclose(b, beta, atol=1e-7)
+    np.testing.assert_allclose(c, np.arange(5.0), atol=1e-6)
+    assert float(jnp.max(jnp.abs(res))) < 1e-8
+
+
+@pytest.fixture(scope="module")
+def snapshots():
+    """Learner states of one participant every 5 strides from stride 500 to 800
+    (the split is at stride ~540)."""
+    schedule = CLASSIC_SPLIT_BELT.schedule()
+    key = lj.participant_keys(3, 1)[0]
+    res = lj.simulate(key, schedule=schedule, config=lj.Config(n_strides=500, record=("J",)))
+    states = []
+    for _ in range(60):
+        res = lj.simulate(key, schedule=schedule, carry=res.carry,
+                          config=lj.Config(n_strides=5, record=("J",)))
+        states.append(res.carry.learner)
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+
+
+def test_sliding_fit_equals_the_direct_fit_through_the_split(snapshots):
+    def both(st):
+        direct = learner.moments(st.window.rows)
+        newest = st.window.rows[0]
+        gs = [learner.model_gradient(learner.fit(m, newest, 12)[0], True)
+              for m in (st.moments, direct)]
+        return gs[0], gs[1], jnp.max(jnp.abs(st.moments.m2 - direct.m2)) / jnp.max(jnp.abs(direct.m2))
+
+    g_slide, g_direct, m2_err = jax.vmap(both)(snapshots)
+    size = jnp.linalg.norm(g_direct, axis=1)
+    rel = jnp.linalg.norm(g_slide - g_direct, axis=1) / size
+    print(f"|g| up to {float(jnp.max(size)):.0f}; m2 error {float(jnp.max(m2_err)):.1e}, gradient {float(jnp.max(rel)):.1e} (relative)")
+    assert float(jnp.max(size)) > 10.0            # the collinear strides are among the snapshots
+    assert float(jnp.max(m2_err)) < 1e-12
+    assert float(jnp.max(rel)) < 1e-6
+    np.testing.assert_allclose(snapshots.g, g_slide, rtol=0, atol=1e-9 * float(jnp.max(size)))

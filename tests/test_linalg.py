@@ -1,0 +1,50 @@
+"""The learner's small solves (:mod:`locad_jax.linalg`) against LAPACK and numpy."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import locad_jax  # noqa: F401  (float64)
+from locad_jax import linalg
+
+
+def _spd(rng, batch, n=12, m=5):
+    Z, Y = rng.normal(size=(batch, 30, n)), rng.normal(size=(batch, 30, m))
+    return (jnp.asarray(np.einsum("bki,bkj->bij", Z, Z)),
+            jnp.asarray(np.einsum("bki,bkj->bij", Z, Y)))
+
+
+def test_spd_solve_in_chunks_is_one_lapack_call_bitwise():
+    G, R = _spd(np.random.default_rng(0), 2 * linalg.CHUNK + 88)
+    one = jax.vmap(lambda a, b: jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b))
+    chunked = jax.jit(jax.vmap(linalg.spd_solve))
+    np.testing.assert_array_equal(chunked(G, R), one(G, R))
+    hlo = chunked.lower(G, R).compile().as_text()
+    assert hlo.count('custom_call_target="lapack_dpotrf') == 3      # 256 + 256 + 88
+
+
+def test_spd_solve_differentiates_like_a_linear_solve():
+    rng = np.random.default_rng(1)
+    a, b = jnp.asarray(rng.normal(size=(12, 12))), jnp.asarray(rng.normal(size=(12, 5)))
+
+    def loss(solve):
+        return lambda a, b: jnp.sum(solve(a @ a.T + 3 * jnp.eye(12), b) ** 2)
+
+    for ours, ref in ((jax.grad(loss(linalg.spd_solve), (0, 1))(a, b),
+                       jax.grad(loss(jnp.linalg.solve), (0, 1))(a, b)),
+                      (jax.jvp(loss(linalg.spd_solve), (a, b), (a, b))[1],
+                       jax.jvp(loss(jnp.linalg.solve), (a, b), (a, b))[1])):
+        for x, y in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(ref)):
+            np.testing.assert_allclose(x, y, rtol=1e-10)
+
+
+def test_small_solve_pivots_like_lapack():
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(500, 4, 4))
+    A[:, 0, 0] = 1e-13                          # needs a row exchange
+    b = rng.normal(size=(500, 4))
+    x = jax.jit(jax.vmap(linalg.small_solve))(jnp.asarray(A), jnp.asarray(b))
+    np.testing.assert_allclose(x, np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-9, atol=1e-12)
+    g = jax.grad(lambda a: jnp.sum(linalg.small_solve(a, jnp.asarray(b[0])) ** 2))(jnp.asarray(A[0]))
+    g_ref = jax.grad(lambda a: jnp.sum(jnp.linalg.solve(a, jnp.asarray(b[0])) ** 2))(jnp.asarray(A[0]))
+    np.testing.assert_allclose(g, g_ref, rtol=1e-8)

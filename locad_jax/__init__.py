@@ -14,6 +14,14 @@ process: the model is float64 by design (the golden tests' tolerances). Set
 ``LOCAD_JAX_NO_X64=1`` before the import to leave JAX's setting alone: the
 model then computes at the process's precision (float32 unless the process
 enables x64 itself; README "float32").
+
+Before JAX starts its CPU backend, importing the package also turns off XLA's
+concurrency-optimised thunk scheduler (``XLA_FLAGS``): on a CPU it spreads
+the model's many small kernels over threads, and the hand-offs cost more than
+they gain (one participant's protocol 0.11 -> 0.08 s, 1,024 participants 5%
+faster; README "Speed"). Only for the JAX versions it was measured on, where
+the flag exists (an unknown flag aborts XLA), and never when ``XLA_FLAGS``
+already names it; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves ``XLA_FLAGS`` alone.
 """
 
 import importlib
@@ -32,6 +40,38 @@ else:
     # each request (attributed to the package's modules): expected in this mode.
     warnings.filterwarnings("ignore", message="Explicitly requested dtype",
                             module=r"locad_jax(\..*)?$")
+
+
+#: XLA flag set at import (see above), for jaxlib versions in [low, high).
+CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+_FLAG_JAXLIB = ((0, 5), (0, 11))
+
+
+def _backend_started() -> bool:
+    if "jax" not in sys.modules:
+        return False
+    try:
+        from jax._src import xla_bridge
+        return bool(xla_bridge.backends_are_initialized())
+    except Exception:   # a JAX without this private helper: assume the worst
+        return True
+
+
+def _set_cpu_scheduler_flag() -> None:
+    flags = os.environ.get("XLA_FLAGS", "")
+    if (os.environ.get("LOCAD_JAX_NO_XLA_FLAGS", "") not in ("", "0")
+            or "xla_cpu_enable_concurrency_optimized_scheduler" in flags or _backend_started()):
+        return
+    from importlib import metadata
+    try:
+        version = tuple(int(x) for x in metadata.version("jaxlib").split(".")[:2])
+    except Exception:
+        return
+    if _FLAG_JAXLIB[0] <= version < _FLAG_JAXLIB[1]:
+        os.environ["XLA_FLAGS"] = f"{flags} {CPU_SCHEDULER_FLAG}".strip()
+
+
+_set_cpu_scheduler_flag()
 
 __version__ = "0.2.0"
 

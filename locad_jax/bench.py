@@ -78,7 +78,8 @@ def use_cpu_devices(n: int | None = None) -> None:
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return
     if n is None:
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        affinity = getattr(os, "sched_getaffinity", None)
+        n = len(affinity(0)) if affinity else os.cpu_count() or 1
     if n < 1:
         raise ValueError(f"devices={n}: must be >= 1")
     jax.config.update("jax_num_cpu_devices", n)

@@ -5,6 +5,11 @@ a constant column, the dynamics model ``x' = A x + B p + C`` and the
 performance model ``J = F x + G p + H`` (``x`` is the mid-stance state
 without its first entry, theta, which is ~0 and would make the fit
 singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
+
+The fit needs only the window's mean and centred second moment
+(:class:`Moments`); they are slid by one row per stride (:func:`slide`) and
+computed afresh every ``W`` strides (:func:`refresh`), which keeps them
+within ~1e-12 of the direct ones (``tests/test_learner_moments.py``).
 """
 
 import math

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import compiler
 from . import constants as C
-from . import noise as noise_mod
+from . import lazy, noise as noise_mod
 from . import schedule as sch
 from .config import Config, resolve
 from .params import Params, as_arrays, batch_axes, validate_params
@@ -47,11 +47,18 @@ def participant_keys(seed: int, n: int, start: int = 0):
     return jax.vmap(lambda j: jax.random.fold_in(base, j))(jnp.arange(start, start + n))
 
 
+#: Strides of noise drawn at once from a participant's key (the same draws as one by one:
+#: ``fold_in(key, stride)``). JAX's CPU random bits are a loop; drawn for 32 strides at a
+#: time it runs once per 32 strides, not twice per stride.
+NOISE_BLOCK = 32
+
+
 def _run(key, params: Params, schedule, p_default, carry, noise, config: Config):
     """Scan ``config.n_strides`` strides from ``carry`` (one participant)."""
     n, k = config.n_strides, config.record_every
     nb = -(-n // k)
-    end = carry.i + n
+    start = carry.i
+    end = start + n
     blocks = None
     if noise is not None:
         pad = nb * k - n
@@ -59,22 +66,32 @@ def _run(key, params: Params, schedule, p_default, carry, noise, config: Config)
             lambda a: jnp.concatenate([a, jnp.zeros((pad,) + a.shape[1:], a.dtype)])
             .reshape((nb, k) + a.shape[1:]), noise)
 
-    def draws(c, zs, j):
-        if zs is None:
-            return noise_mod.draw(key, c.i)
-        return jax.tree_util.tree_map(lambda a: a[j], zs)
+    def draws(c, drawn, zs, j):
+        """The stride's draws, and the block of draws from the key (refilled every
+        :data:`NOISE_BLOCK` strides from the run's start)."""
+        if zs is not None:
+            return jax.tree_util.tree_map(lambda a: a[j], zs), drawn
+        off = (c.i - start) % NOISE_BLOCK
+        drawn = lazy.when(off == 0, lambda: jax.vmap(lambda d: noise_mod.draw(key, c.i + d))(
+            jnp.arange(NOISE_BLOCK, dtype=c.i.dtype)), drawn)
+        return jax.tree_util.tree_map(lambda a: a[off], drawn), drawn
 
-    def block(c, zs):
-        c, rec = stride(c, draws(c, zs, 0), params, schedule, p_default, config)
+    def block(state, zs):
+        c, drawn = state
+        z, drawn = draws(c, drawn, zs, 0)
+        c, rec = stride(c, z, params, schedule, p_default, config)
 
-        def inner(j, c):
-            c2, _ = stride(c, draws(c, zs, j), params, schedule, p_default, config)
-            return jax.tree_util.tree_map(lambda a, b: jnp.where(c.i < end, a, b), c2, c)
+        def inner(j, state):
+            c, drawn = state
+            z, drawn = draws(c, drawn, zs, j)
+            c2, _ = stride(c, z, params, schedule, p_default, config)
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(c.i < end, a, b), c2, c), drawn
 
-        return jax.lax.fori_loop(1, k, inner, c), rec
+        return jax.lax.fori_loop(1, k, inner, (c, drawn)), rec
 
-    start = carry.i
-    carry, recs = jax.lax.scan(block, carry, blocks, length=nb)
+    drawn = None if noise is not None else noise_mod.from_flat(
+        jnp.zeros((NOISE_BLOCK, noise_mod.N_DRAWS), jnp.float64))
+    (carry, _), recs = jax.lax.scan(block, (carry, drawn), blocks, length=nb)
     strides = start + k * jnp.arange(nb, dtype=jnp.int32)
     return SimResult(recs, strides, carry.fallen, carry.fall_stride, carry)
 
@@ -199,7 +216,8 @@ def _population(keys, params, schedule, p_default, carry, noise, *, config, axes
     return run(keys, params, schedule, p_default, carry, noise)
 
 
-_population_jit = compiler.jit(_population, static_argnames=("config", "axes_def", "axes_leaves", "mesh"))
+_population_jit = compiler.jit(_population,
+                               static_argnames=("config", "axes_def", "axes_leaves", "mesh"))
 
 
 def _in_axes(keys, params, schedule, carry, noise) -> tuple:

@@ -1,0 +1,43 @@
+"""How the package compiles: its XLA options, per program and per process."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import locad_jax
+from locad_jax import compiler
+
+
+def test_the_model_s_programs_have_no_ynnpack_fusions_and_nest_in_other_transforms():
+    f = lambda x: jnp.sum(x * x, axis=1)  # noqa: E731
+    x = jnp.ones((64, 30, 17))
+    assert dict(compiler.options()) == compiler.CPU_OPTIONS       # this machine: a CPU
+    assert "__ynn_fusion" in jax.jit(f).lower(x).compile().as_text()      # XLA's default here
+    ours = compiler.jit(f)
+    assert "__ynn_fusion" not in ours.lower(x).compile().as_text()
+    assert float(jax.jit(lambda x: ours(x).sum())(x)) == float(ours(x).sum()) == 64 * 17 * 30.0
+    assert float(jax.grad(lambda x: ours(x).sum())(x).sum()) == 2 * x.size
+
+
+def _xla_flags(env):
+    code = "import os, locad_jax; print(os.environ.get('XLA_FLAGS', ''))"
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, **env},
+                         capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+@pytest.mark.skipif(not (locad_jax._FLAG_JAXLIB[0]
+                         <= tuple(int(v) for v in jax.lib.__version__.split(".")[:2])
+                         < locad_jax._FLAG_JAXLIB[1]), reason="jaxlib outside the measured range")
+def test_import_turns_off_the_concurrency_scheduler_unless_told_otherwise():
+    base = {"XLA_FLAGS": "", "LOCAD_JAX_NO_XLA_FLAGS": ""}
+    assert _xla_flags(base) == locad_jax.CPU_SCHEDULER_FLAG
+    given = "--xla_force_host_platform_device_count=2"
+    assert _xla_flags({**base, "XLA_FLAGS": given}) == f"{given} {locad_jax.CPU_SCHEDULER_FLAG}"
+    mine = "--xla_cpu_enable_concurrency_optimized_scheduler=true"
+    assert _xla_flags({**base, "XLA_FLAGS": mine}) == mine
+    assert _xla_flags({**base, "LOCAD_JAX_NO_XLA_FLAGS": "1"}) == ""

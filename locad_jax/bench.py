@@ -24,7 +24,6 @@ figures. (Unless ``XLA_FLAGS`` already sets
 
 import argparse
 import json
-import os
 import platform
 import resource
 import statistics
@@ -32,6 +31,7 @@ import time
 
 import jax
 
+from . import compiler
 from .config import Config
 from .params import Params
 from .protocols import CLASSIC_SPLIT_BELT
@@ -67,22 +67,6 @@ def device_info() -> dict:
 def speedup(participant_strides_per_s: float) -> float:
     """Throughput as a multiple of the release's (1 / RELEASE_S_PER_STRIDE)."""
     return participant_strides_per_s * RELEASE_S_PER_STRIDE
-
-
-def use_cpu_devices(n: int | None = None) -> None:
-    """Split CPU work over ``n`` host devices (default: one per usable core).
-
-    Must run before JAX starts its backend; with ``--xla_force_host_platform_device_count``
-    in ``XLA_FLAGS`` it does nothing.
-    """
-    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-        return
-    if n is None:
-        affinity = getattr(os, "sched_getaffinity", None)
-        n = len(affinity(0)) if affinity else os.cpu_count() or 1
-    if n < 1:
-        raise ValueError(f"devices={n}: must be >= 1")
-    jax.config.update("jax_num_cpu_devices", n)
 
 
 def run(sizes, n_strides: int, repeats: int = 3,
@@ -133,7 +117,7 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=None,
                     help="CPU devices to split a population over (default: one per core)")
     args = ap.parse_args(argv)
-    use_cpu_devices(args.devices)
+    compiler.use_cpu_devices(args.devices)
     info = device_info()
     print(f"classic split belt, {args.strides} strides, {info['dtype']}, "
           f"{info['device_kind']} ({info['device_platform']}, {info['device_count']} "

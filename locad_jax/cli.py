@@ -96,9 +96,13 @@ def _positive(flag, value):
 
 
 def compile_cache(args) -> str | None:
-    """Turn on JAX's persistent compilation cache unless switched off; returns its folder."""
+    """Turn on JAX's persistent compilation cache unless switched off; returns its folder.
+    Also splits CPU work over ``--devices`` host devices when given (before JAX starts)."""
     import jax
 
+    if getattr(args, "devices", None) is not None:
+        from .compiler import use_cpu_devices
+        use_cpu_devices(args.devices)
     if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
         return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
@@ -510,6 +514,9 @@ def parser() -> argparse.ArgumentParser:
                           help="do not use JAX's persistent compilation cache "
                                "(also: LOCAD_NO_COMPILE_CACHE=1)")
     jax_opts.add_argument("--quiet", action="store_true", help="no progress bar")
+    jax_opts.add_argument("--devices", type=int, metavar="N",
+                          help="split each population over N CPU devices, one per core to "
+                               "use (default: 1; the numbers are the same, bitwise)")
 
     def command(name, fn, help, **kw):
         p = sub.add_parser(name, help=help, description=help, formatter_class=_Help, **kw)

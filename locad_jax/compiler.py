@@ -11,6 +11,7 @@ options), only on a CPU, and only where the installed XLA knows it.
 """
 
 import functools
+import os
 
 import jax
 
@@ -64,3 +65,25 @@ def jit(fun=None, **kwargs):
     if fun is None:
         return lambda f: _Jit(f, kwargs)
     return _Jit(fun, kwargs)
+
+
+def use_cpu_devices(n: int | None = None) -> None:
+    """Split CPU work over ``n`` host devices (default: one per usable core), so that a
+    population runs on every core (:func:`locad_jax.simulation.row_sharding`).
+
+    Must run before JAX starts its backend; with ``--xla_force_host_platform_device_count``
+    in ``XLA_FLAGS`` it does nothing.
+    """
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    if n is None:
+        affinity = getattr(os, "sched_getaffinity", None)
+        n = len(affinity(0)) if affinity else os.cpu_count() or 1
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"devices={n!r}: must be an integer >= 1")
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except Exception as err:        # the backend has started: too late in this process
+        if jax.local_device_count() != n:
+            raise ValueError(f"devices={n}: JAX has already started with "
+                             f"{jax.local_device_count()} device(s) in this process") from err

@@ -19,7 +19,7 @@ Before JAX starts its CPU backend, importing the package also turns off XLA's
 concurrency-optimised thunk scheduler (``XLA_FLAGS``): on a CPU it spreads
 the model's many small kernels over threads, and the hand-offs cost more than
 they gain (one participant's protocol 0.11 -> 0.08 s, 1,024 participants 5%
-faster; README "Speed"). Only for the JAX versions it was measured on, where
+faster; README "Benchmark"). Only for the JAX versions it was measured on, where
 the flag exists (an unknown flag aborts XLA), and never when ``XLA_FLAGS``
 already names it; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves ``XLA_FLAGS`` alone.
 """

@@ -5,7 +5,7 @@ On a CPU, XLA hands reductions, dots and elementwise chains to YNNPACK
 (a window of 30 rows, a dozen quadrature nodes), and through YNNPACK they are
 slow: one mean over the learner's window took 1.5 ms of a 10.7 ms stride at
 1,024 participants. Without those fusions (XLA's own loops) the classic
-protocol runs 1.3-1.6x faster at 1,024 participants (README, "Speed"). The
+protocol ran about 1.5x faster at 1,024 participants (README, "Benchmark"). The
 option applies to this package's programs only (per-program compiler
 options), only on a CPU, and only where the installed XLA knows it.
 """

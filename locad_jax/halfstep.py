@@ -17,7 +17,8 @@ loop over at most a static number of such segments (``Config.segments``), each
 integrated with Gauss-Legendre quadrature (split at the forces' kinks); an
 event inside a segment is located by Newton's method in theta on the
 polynomial interpolant of the integrand through the quadrature nodes (a
-power series in the node coordinate, evaluated by Horner's rule). The loop
+power series in the node coordinate, evaluated by Horner's rule), and only
+where some participant's segment holds one (:func:`locad_jax.lazy.when`). The loop
 is a ``lax.while_loop`` that stops once the target angle is reached (under
 ``vmap``, once every participant has reached it): most half steps hold no
 event and cost one segment. The work per segment is fixed-size, so the

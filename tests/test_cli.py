@@ -77,3 +77,24 @@ def test_shipped_sweeps_run_by_name(capsys):
     assert cli.main(["sweep", "no-such-sweep"]) == 2
     err = capsys.readouterr().err
     assert "learning-rate" in err and "no-such-sweep" in err
+
+
+def test_locad_run_on_two_cpu_devices_gives_the_same_table(tmp_path):
+    """``--devices 2`` (a fresh process: it must come before JAX starts) splits the
+    population over two CPU devices; the table is bitwise the one-device one."""
+    import os
+    import subprocess
+    import sys
+
+    args = ["run", "classic-split-belt", "--participants", "3", "--strides", "30", "--quiet",
+            "--no-compile-cache"]
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    two = subprocess.run([sys.executable, "-m", "locad_jax.cli", *args, "--devices", "2",
+                          "--out", str(tmp_path / "two")], env=env, capture_output=True, text=True)
+    assert two.returncode == 0, two.stderr
+    assert cli.main([*args, "--out", str(tmp_path / "one")]) == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "two" / "strides.parquet"),
+                                  pd.read_parquet(tmp_path / "one" / "strides.parquet"))
+    bad = subprocess.run([sys.executable, "-m", "locad_jax.cli", *args, "--devices", "0"],
+                         env=env, capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "devices=0" in bad.stderr

@@ -117,7 +117,10 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=None,
                     help="CPU devices to split a population over (default: one per core)")
     args = ap.parse_args(argv)
-    compiler.use_cpu_devices(args.devices)
+    try:
+        compiler.use_cpu_devices(args.devices)
+    except ValueError as err:
+        ap.error(str(err))
     info = device_info()
     print(f"classic split belt, {args.strides} strides, {info['dtype']}, "
           f"{info['device_kind']} ({info['device_platform']}, {info['device_count']} "

@@ -37,8 +37,9 @@ import textwrap
 import numpy as np
 import pandas as pd
 
-from locad_jax import experiments as ex
-from locad_jax import sweep, writing
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import sweep
+from locad_jax.workflows import writing
 
 from . import measures as am
 from .report import ROWS, Measure, Row, SLA, table_s1
@@ -133,7 +134,7 @@ def load_grid(path) -> dict:
     for t in tables:
         for k in t:
             if k.startswith(sweep.VARY):
-                from locad_jax.variability import check_name
+                from locad_jax.workflows.variability import check_name
 
                 try:
                     check_name(k[len(sweep.VARY):], "grid parameter")

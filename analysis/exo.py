@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 
-from locad_jax import constants as C
-from locad_jax import experiments as ex
-from locad_jax import runner
+from locad_jax.model import constants as C
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
 
 #: Paper Fig. 4e colours: baseline blue, exoskeleton red, metronome (with exo) green.
 COLORS = {"baseline": "tab:blue", "ramp": "tab:blue", "adaptation": "tab:red",

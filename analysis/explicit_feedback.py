@@ -9,14 +9,14 @@ protocol: the feedback window ``[t_on, t_off)`` (the strides labelled
 import numpy as np
 import pandas as pd
 
-from locad_jax import constants as C
+from locad_jax.model import constants as C
 
 SLA = "step_length_asymmetry"
 
 
 def window_s(protocol):
     """``(t_on, t_off)`` in seconds of a protocol's ``explicit-feedback`` phases."""
-    from locad_jax.explicit import LABEL
+    from locad_jax.model.components.explicit import LABEL
 
     span = protocol.span(LABEL)
     if span is None:
@@ -67,7 +67,7 @@ def figure(panels, path, title=""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from locad_jax import writing
+    from locad_jax.workflows import writing
 
     fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels) + 0.6))
     axes = np.atleast_1d(axes)

@@ -37,8 +37,9 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from locad_jax import Config, Params, gait, participant_keys, simulate_population
-from locad_jax.protocols import CLASSIC_SPLIT_BELT, phase_labels
+from locad_jax import Config, Params, participant_keys, simulate_population
+from locad_jax.population import gait
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT, phase_labels
 
 #: Sensory-noise levels (energy_noise_mult) compared by default; the release's is 1e-4.
 NOISE_LEVELS = (3e-5, 1e-4, 3e-4)

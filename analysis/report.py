@@ -14,8 +14,9 @@ from typing import Callable, NamedTuple
 import numpy as np
 import pandas as pd
 
-from locad_jax import experiments as ex
-from locad_jax import runner, writing
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
+from locad_jax.workflows import writing
 
 from . import measures as am
 from .stats import compare, direction
@@ -127,7 +128,7 @@ def _vary_tag(vary) -> str:
         return ""
     import hashlib
 
-    from locad_jax.variability import describe
+    from locad_jax.workflows.variability import describe
 
     return "-v" + hashlib.sha256(describe(vary).encode()).hexdigest()[:8]
 
@@ -219,7 +220,7 @@ def box_plots(values: dict, table: pd.DataFrame, path: str):
 
 def variability_text(vary) -> str:
     """What varies between participants in the report's groups."""
-    from locad_jax.variability import describe
+    from locad_jax.workflows.variability import describe
 
     if not vary:
         return ("release settings (per-participant learning-rate spread of 25% in the "
@@ -268,7 +269,7 @@ def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool =
     names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
     t0 = time.perf_counter()
     if vary:
-        from locad_jax.experiments import _validate_vary
+        from locad_jax.workflows.experiments import _validate_vary
 
         for name in names:
             _validate_vary(ex.get(name).with_vary(vary))

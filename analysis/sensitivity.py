@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from locad_jax import writing
+from locad_jax.workflows import writing
 
 from .measures import stride_window
 

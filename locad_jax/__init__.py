@@ -3,11 +3,15 @@
 Seethapathi, Clark & Srinivasan (2024), "Exploration-based learning of a
 stabilizing controller predicts locomotor adaptation", Nat. Commun.
 
-The public names below are the model layer; they are imported on first use
-(PEP 562), so that ``locad experiments`` and ``locad --help`` start without
-JAX. The model layer imports no pandas, matplotlib or tqdm; the workflow
-layer (``runner``, ``sweep``, ``table``, ``plots``, ``cli``,
-``locad_jax.analysis``) is imported on demand.
+The package's layers are sub-packages: :mod:`locad_jax.numerics` (compilation
+and small numerics), :mod:`locad_jax.model` (one participant: the plant, the
+components and the stride), :mod:`locad_jax.population` (the stride loop,
+populations, gradients, gait analysis), :mod:`locad_jax.workflows`
+(experiments, runs, tables, sweeps, comparisons, fits), :mod:`locad_jax.cli`
+(the ``locad`` command) and :mod:`locad_jax.tools` (benchmarks, golden
+replay). The public names below are imported on first use (PEP 562), so that
+``locad experiments`` and ``locad --help`` start without JAX; the model and
+population layers import no pandas, matplotlib or tqdm.
 
 Importing the package enables float64 (``jax_enable_x64``) for the whole
 process: the model is float64 by design (the golden tests' tolerances). Set
@@ -75,28 +79,45 @@ _set_cpu_scheduler_flag()
 
 __version__ = "0.2.0"
 
-#: Public name -> submodule defining it (None: the submodule itself).
+#: Public name -> module defining it (None: the module itself, imported as the name).
 _PUBLIC = {
-    "constants": None, "devices": None, "objective": None, "sensing": None, "relax": None,
-    "Config": "config", "RECORD_FIELDS": "config", "resolve": "config",
-    "Controls": "controller",
-    "Gradient": "differentiable", "GradientFunction": "differentiable",
-    "gradient_function": "differentiable", "value_and_grad": "differentiable",
-    "simulate_population_checkpointed": "differentiable",
-    "DelayedExoskeleton": "devices", "Exoskeleton": "devices", "NO_EXO": "devices",
-    "FrequencyExoskeleton": "devices",
-    "Noise": "noise",
-    "Params": "params", "flat_params": "params", "replace_params": "params", "specs": "params",
-    "BeltSchedule": "schedule", "make_schedule": "schedule", "pad_schedule": "schedule",
-    "SimResult": "simulation", "init_population_carry": "simulation",
-    "participant_keys": "simulation", "simulate": "simulation",
-    "simulate_population": "simulation", "simulate_population_traced": "simulation",
-    "Gait": "gait", "floquet_multipliers": "gait", "gain_scaling_curve": "gait",
-    "internal_model_at_gait": "gait", "periodic_gait": "gait", "stride_map": "gait",
-    "true_gradient": "gait",
-    "Carry": "strides", "init_carry": "strides", "stride": "strides", "walk": "strides",
-    "Environment": "walker", "StepOut": "walker", "step": "walker",
+    # the model of one participant
+    "constants": "model.constants", "noise": "model.noise", "relax": "numerics.relax",
+    "params": "model.params", "schedule": "model.schedule",
+    "components": "model.components", "devices": "model.components.devices",
+    "Component": "model.component", "Record": "model.component", "Column": "model.component",
+    "register": "model.registry", "registry": "model.registry",
+    "Config": "model.config", "resolve": "model.config",
+    "Controls": "model.controller",
+    "Params": "model.params", "flat_params": "model.params", "replace_params": "model.params",
+    "specs": "model.params",
+    "BeltSchedule": "model.schedule", "make_schedule": "model.schedule",
+    "pad_schedule": "model.schedule",
+    "Noise": "model.noise",
+    "DelayedExoskeleton": "model.components.devices", "Exoskeleton": "model.components.devices",
+    "NO_EXO": "model.components.devices", "FrequencyExoskeleton": "model.components.devices",
+    "Carry": "model.stride", "init_carry": "model.stride", "stride": "model.stride",
+    "walk": "model.stride",
+    "Environment": "model.walker", "StepOut": "model.walker", "step": "model.walker",
+    # populations, gradients, gait analysis
+    "SimResult": "population.loop", "init_population_carry": "population.simulation",
+    "participant_keys": "population.streams", "simulate": "population.simulation",
+    "simulate_population": "population.simulation",
+    "simulate_population_traced": "population.simulation",
+    "Gradient": "population.differentiable", "GradientFunction": "population.differentiable",
+    "gradient_function": "population.differentiable",
+    "value_and_grad": "population.differentiable",
+    "simulate_population_checkpointed": "population.differentiable",
+    "gait": "population.gait",
+    "Gait": "population.gait", "floquet_multipliers": "population.gait",
+    "gain_scaling_curve": "population.gait", "internal_model_at_gait": "population.gait",
+    "periodic_gait": "population.gait", "stride_map": "population.gait",
+    "true_gradient": "population.gait",
+    # measures of records (JAX; analysis apart from simulation)
+    "measures": "workflows.measures",
 }
+_MODULES = {"constants", "noise", "relax", "params", "schedule", "components", "devices",
+            "registry", "gait", "measures"}
 
 __all__ = sorted(_PUBLIC)
 
@@ -104,8 +125,8 @@ __all__ = sorted(_PUBLIC)
 def __getattr__(name):
     if name not in _PUBLIC:
         raise AttributeError(f"module 'locad_jax' has no attribute {name!r}")
-    module = importlib.import_module(f".{_PUBLIC[name] or name}", __name__)
-    value = module if _PUBLIC[name] is None else getattr(module, name)
+    module = importlib.import_module(f".{_PUBLIC[name]}", __name__)
+    value = module if name in _MODULES else getattr(module, name)
     globals()[name] = value
     return value
 

@@ -9,7 +9,7 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")   # strict numerics
 
-from locad_jax import reference  # noqa: E402
+from locad_jax.tools import reference  # noqa: E402
 
 
 @pytest.fixture(scope="session")

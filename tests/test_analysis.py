@@ -137,7 +137,10 @@ def test_sensitivity_windows_count_strides_not_rows():
 
 
 def test_table_energy_rate_is_the_models():
-    from locad_jax import experiments as ex, measures, objective, runner
+    from locad_jax.workflows import experiments as ex
+    from locad_jax.workflows import measures
+    from locad_jax.model.components import objectives as objective
+    from locad_jax.workflows import runner
 
     e = ex.get("classic-split-belt")
     r = runner.run(e, 2, seed=1, n_strides=6, record=runner.TABLE_RECORDS)

@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import cli, sweep
+from locad_jax import cli
+from locad_jax.workflows import sweep
 from locad_jax.analysis import claims, report
 
 GRID = """

@@ -4,7 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import cli, experiments as ex, runner
+from locad_jax import cli
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
 
 COLUMNS = {"participant", "stride", "time_s", "v_belt1", "v_belt2", "step_length_asymmetry",
            "step_time_asymmetry", "stride_frequency_hz", "cost", "energy_rate",

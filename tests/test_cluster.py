@@ -20,7 +20,9 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from locad_jax import cli, cluster, sweep  # noqa: E402
+from locad_jax import cli
+from locad_jax.workflows import cluster
+from locad_jax.workflows import sweep  # noqa: E402
 
 EXPERIMENT = """
 name = "tiny-tied"

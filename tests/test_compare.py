@@ -7,9 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax.params import flat_params
+from locad_jax.model.params import flat_params
 
-from locad_jax import cli, compare, experiments as ex, protocols as pr, theories as th
+from locad_jax import cli
+from locad_jax.workflows import compare
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import protocols as pr
+from locad_jax.workflows import theories as th
 
 SHORT = """
 name = "short-split"

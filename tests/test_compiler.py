@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import pytest
 
 import locad_jax
-from locad_jax import compiler
+from locad_jax.numerics import compiler
 
 
 def test_the_model_s_programs_have_no_ynnpack_fusions_and_nest_in_other_transforms():

@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import constants as C
-from locad_jax import devices, halfstep, strides
-from locad_jax.devices import delayed
-from locad_jax.params import as_arrays
+from locad_jax.model import constants as C
+from locad_jax.model.components import devices
+from locad_jax.model import halfstep
+from locad_jax.model import stride as strides
+from locad_jax.model.components.devices import delayed
+from locad_jax.model.params import as_arrays
 
 TIED = lj.make_schedule([[0, -0.35, -0.35]])
 KEY = jax.random.key(0)
@@ -55,7 +57,7 @@ def test_config_that_cannot_represent_the_inputs_is_rejected():
 
 
 def test_noisy_belt_schedules_get_the_segments_they_need():
-    from locad_jax import experiments as ex
+    from locad_jax.workflows import experiments as ex
     e = ex.get("abrupt-noisy")
     keys = lj.participant_keys(0, 2)
     params, schedule = e.population(keys)

@@ -6,9 +6,14 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import constants as C
-from locad_jax import controller, noise as nm, schedule as sch, sensing, strides, walker
-from locad_jax.params import as_arrays
+from locad_jax.model import constants as C
+from locad_jax.model import controller
+from locad_jax.model import noise as nm
+from locad_jax.model import schedule as sch
+from locad_jax.model.components import sensing
+from locad_jax.model import stride as strides
+from locad_jax.model import walker
+from locad_jax.model.params import as_arrays
 
 SPLIT = lj.make_schedule([[0, -0.375, -0.375], [20, -0.375, -0.375], [30, -0.5, -0.25],
                           [1e4, -0.5, -0.25]])

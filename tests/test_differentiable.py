@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import differentiable as D
-from locad_jax import halfstep, learner, memory
-from locad_jax.protocols import CLASSIC_SPLIT_BELT
+from locad_jax.population import differentiable as D
+from locad_jax.model import halfstep
+from locad_jax.model.components import learner
+from locad_jax.model.components import memory
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 
 TEMPS = (1e-2, 1e-3, 1e-4)
 

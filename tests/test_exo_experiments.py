@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import constants as C
-from locad_jax import experiments as ex
-from locad_jax import pacing, runner
-from locad_jax.devices import delayed, frequency
+from locad_jax.model import constants as C
+from locad_jax.workflows import experiments as ex
+from locad_jax.model.components import pacing
+from locad_jax.workflows import runner
+from locad_jax.model.components.devices import delayed, frequency
 
 KEY = jax.random.key(3)
 TIED = lj.make_schedule([[0, -0.40, -0.40]])

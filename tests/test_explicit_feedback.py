@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import constants as C
-from locad_jax import experiments as ex
-from locad_jax import explicit, protocols as pr, runner
+from locad_jax.model import constants as C
+from locad_jax.workflows import experiments as ex
+from locad_jax.model.components import explicit
+from locad_jax.workflows import protocols as pr
+from locad_jax.workflows import runner
 from locad_jax.analysis import explicit_feedback as ef
 
 KEY = jax.random.key(3)

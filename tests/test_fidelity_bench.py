@@ -5,7 +5,8 @@ import os
 
 import jax
 
-from locad_jax import bench, fidelity
+from locad_jax.tools import bench
+from locad_jax.tools import fidelity
 
 HERE = os.path.dirname(__file__)
 
@@ -35,7 +36,8 @@ def test_bench_device_and_speedup():
 
 
 def test_bench_compile_times_one_experiment_per_program_kind():
-    from locad_jax import bench_compile, experiments
+    from locad_jax.tools import bench_compile
+    from locad_jax.workflows import experiments
 
     reps = bench_compile.representatives()
     kinds = [bench_compile.program_kind(e) for e in reps]
@@ -47,7 +49,7 @@ def test_bench_compile_times_one_experiment_per_program_kind():
 def test_bench_compile_rejects_an_unknown_experiment(capsys):
     import pytest
 
-    from locad_jax import bench_compile
+    from locad_jax.tools import bench_compile
 
     with pytest.raises(SystemExit) as e:
         bench_compile.main(["nosuch"])

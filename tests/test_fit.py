@@ -16,7 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import cli, experiments, fitting, protocols as pr
+from locad_jax import cli
+from locad_jax.workflows import experiments
+from locad_jax.workflows import fitting
+from locad_jax.workflows import protocols as pr
 
 N_STRIDES = 400
 SHORT = pr.Protocol([pr._P(30, pr.TIED, label="baseline"),
@@ -124,7 +127,7 @@ def observed(tmp_path_factory):
     """Observed curves of 4 participants (noise seed 0) at two settings: the
     learning-rate-lower experiment (learning rate 4e-5) and the classic split belt's
     defaults; written to CSV and loaded back. Also the runner's records."""
-    from locad_jax import runner
+    from locad_jax.workflows import runner
 
     d = tmp_path_factory.mktemp("observed")
     out = {}

@@ -13,11 +13,20 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import cli, controller, experiments, memory, measures, runner, sensing, strides
-from locad_jax import constants as C
-from locad_jax import protocols as pr
-from locad_jax import schedule as sch, swing, walker
-from locad_jax.params import as_arrays, replace_params, validate_params
+from locad_jax import cli
+from locad_jax.model import controller
+from locad_jax.workflows import experiments
+from locad_jax.model.components import memory
+from locad_jax.workflows import measures
+from locad_jax.workflows import runner
+from locad_jax.model.components import sensing
+from locad_jax.model import stride as strides
+from locad_jax.model import constants as C
+from locad_jax.workflows import protocols as pr
+from locad_jax.model import schedule as sch
+from locad_jax.model.components import swing
+from locad_jax.model import walker
+from locad_jax.model.params import as_arrays, replace_params, validate_params
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TIED = pr.Protocol([pr.Phase(120, -0.35, -0.35, "tied")]).schedule()

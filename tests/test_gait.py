@@ -11,7 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locad_jax import Params, constants as C, gait
+from locad_jax import Params
+from locad_jax.model import constants as C
+from locad_jax.population import gait
 
 P0 = jnp.asarray(C.DEFAULT_P)
 TIED = jnp.asarray([-0.35, -0.35])

@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import reference, strides
-from locad_jax.params import as_arrays
+from locad_jax.tools import reference
+from locad_jax.model import stride as strides
+from locad_jax.model.params import as_arrays
 
 CASES = ["split_default", "split_noisy_fast", "tied_speed_change", "exo_negative"]
 

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import reference
+from locad_jax.tools import reference
 
 TOL = {"tied": 1e-8, "split": 1e-8, "ramp": 1e-8, "off_nominal": 1e-8, "knot": 1e-7,
        "exo": 1e-6, "exo_negative": 1e-6}

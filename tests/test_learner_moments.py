@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import learner
-from locad_jax.protocols import CLASSIC_SPLIT_BELT
+from locad_jax.model.components import learner
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 
 
 def test_sliding_moments_stay_the_direct_ones_over_ten_thousand_strides():

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import locad_jax  # noqa: F401  (float64)
-from locad_jax import linalg
+from locad_jax.numerics import linalg
 
 
 def _spd(rng, batch, n=12, m=5):

@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from locad_jax import measures
+from locad_jax.workflows import measures
 
 
 def test_step_length_asymmetry_conventions():

@@ -13,15 +13,18 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from locad_jax import config as cfg
-from locad_jax import constants as C
-from locad_jax import experiments, halfstep, runner, walker
-from locad_jax import schedule as sch
-from locad_jax.config import Config
-from locad_jax.controller import Controls
-from locad_jax.devices import REGISTRY, periodic
-from locad_jax.devices.periodic import ImpulseTrain, PeriodicExoskeleton
-from locad_jax.params import Params, replace_params, validate_params
+from locad_jax.model import config as cfg
+from locad_jax.model import constants as C
+from locad_jax.workflows import experiments
+from locad_jax.model import halfstep
+from locad_jax.workflows import runner
+from locad_jax.model import walker
+from locad_jax.model import schedule as sch
+from locad_jax.model.config import Config
+from locad_jax.model.controller import Controls
+from locad_jax.model.components.devices import REGISTRY, periodic
+from locad_jax.model.components.devices.periodic import ImpulseTrain, PeriodicExoskeleton
+from locad_jax.model.params import Params, replace_params, validate_params
 
 TIED = sch.make_schedule([[0.0, -0.35, -0.35]])
 CONFIG = cfg.resolve(Config(), TIED, Params())

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from locad_jax.analysis import measures as am
-from locad_jax import experiments as ex
-from locad_jax import runner
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
 
 pytestmark = pytest.mark.slow
 P = 4

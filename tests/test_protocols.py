@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
-from locad_jax import constants as C
-from locad_jax import experiments as ex
+from locad_jax.model import constants as C
+from locad_jax.workflows import experiments as ex
 
 
 def _jsons(ref_dir):

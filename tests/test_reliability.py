@@ -17,8 +17,13 @@ import pyarrow.parquet as pq
 import pytest
 
 import locad_jax as lj
-from locad_jax import cli, experiments as ex, plots, runner, sweep, writing
-from locad_jax.table import COLUMNS, columns_markdown, population_table
+from locad_jax import cli
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import plots
+from locad_jax.workflows import runner
+from locad_jax.workflows import sweep
+from locad_jax.workflows import writing
+from locad_jax.workflows.table import COLUMNS, columns_markdown, population_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHORT = """

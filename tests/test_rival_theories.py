@@ -14,13 +14,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locad_jax import experiments as ex
-from locad_jax import observer, protocols as pr, runner, task_error as te, theories
-from locad_jax.config import Config
-from locad_jax.params import Params, replace_params, validate_params
-from locad_jax.simulation import participant_keys, simulate
-from locad_jax import sensing
-from locad_jax.table import COLUMNS
+from locad_jax.workflows import experiments as ex
+from locad_jax.model.components import observer
+from locad_jax.workflows import protocols as pr
+from locad_jax.workflows import runner
+from locad_jax.model.components import task_error as te
+from locad_jax.workflows import theories
+from locad_jax.model.config import Config
+from locad_jax.model.params import Params, replace_params, validate_params
+from locad_jax.population.simulation import participant_keys, simulate
+from locad_jax.model.components import sensing
+from locad_jax.workflows.table import COLUMNS
 
 RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-realignment-50",
           "proprioceptive-realignment-100")
@@ -111,13 +115,14 @@ def test_observer_recalibrates_proprioception_only():
 def test_observer_without_recalibration_walks_as_the_release():
     """Sensing path ``observer`` at recalibration 0: the same steps, bitwise, over strides
     of a split (the learner then sees identical inputs)."""
-    from locad_jax import schedule as sch, strides
-    from locad_jax.config import resolve
-    from locad_jax.params import as_arrays
+    from locad_jax.model import schedule as sch
+    from locad_jax.model import stride as strides
+    from locad_jax.model.config import resolve
+    from locad_jax.model.params import as_arrays
 
     schedule = sch.make_schedule([[0.0, -0.375, -0.375], [3.0, -0.375, -0.375],
                                   [6.0, -0.5, -0.25]])
-    from locad_jax import constants as C
+    from locad_jax.model import constants as C
 
     params = as_arrays(Params(velocity_noise=0.01))
     p = jnp.asarray(C.DEFAULT_P) + 0.002 * jnp.arange(8) / 8

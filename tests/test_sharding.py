@@ -14,16 +14,20 @@ import jax
 import numpy as np
 import pytest
 
-from locad_jax import Config, Params, experiments, participant_keys, runner, simulate_population
-from locad_jax.protocols import CLASSIC_SPLIT_BELT
+from locad_jax import Config, Params, participant_keys, simulate_population
+from locad_jax.workflows import experiments
+from locad_jax.workflows import runner
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 
 N = 24
 CODE = """
 import json, sys
 import numpy as np
 import jax
-from locad_jax import Config, Params, experiments, participant_keys, runner, simulate_population
-from locad_jax.protocols import CLASSIC_SPLIT_BELT
+from locad_jax import Config, Params, participant_keys, simulate_population
+from locad_jax.workflows import experiments
+from locad_jax.workflows import runner
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 r = runner.run(experiments.get("classic-split-belt"), 20, seed=1, n_strides={N})
 res = simulate_population(participant_keys(0, 3), Params(), CLASSIC_SPLIT_BELT.schedule(),
                           Config(n_strides={N}, record=("J", "theta_end")))
@@ -62,7 +66,7 @@ def test_two_host_devices_give_the_one_device_numbers_bitwise(tmp_path):
 HANG = """
 import jax
 from locad_jax import Config, Params, participant_keys, simulate_population
-from locad_jax.protocols import CLASSIC_SPLIT_BELT
+from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 res = simulate_population(participant_keys(0, 1024), Params(), CLASSIC_SPLIT_BELT.schedule(),
                           Config(n_strides=40, record=("J",)))
 print(jax.local_device_count(), int(res.fallen.sum()), bool(jax.numpy.isfinite(res.records["J"]).all()))

@@ -3,7 +3,8 @@ import json
 import pandas as pd
 import pytest
 
-from locad_jax import runner, sweep
+from locad_jax.workflows import runner
+from locad_jax.workflows import sweep
 
 SPEC = """
 experiment = "tied-speed-changes"

@@ -10,10 +10,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax import cli, experiments as ex, runner, sweep
-from locad_jax import variability as va
-from locad_jax.params import flat_params
-from locad_jax.simulation import participant_keys
+from locad_jax import cli
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
+from locad_jax.workflows import sweep
+from locad_jax.workflows import variability as va
+from locad_jax.model.params import flat_params
+from locad_jax.population.simulation import participant_keys
 
 
 def _draws(exp, n, first=0, seed=0, **overrides):

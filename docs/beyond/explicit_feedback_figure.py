@@ -9,7 +9,8 @@ claims, and the gain sweep (8 participants) of the notes; prints Markdown tables
 import os
 import sys
 
-from locad_jax import experiments as ex, runner
+from locad_jax.workflows import experiments as ex
+from locad_jax.workflows import runner
 from locad_jax.analysis import explicit_feedback as ef
 
 P = int(sys.argv[1]) if len(sys.argv) > 1 else 16

@@ -9,8 +9,9 @@ participants of the circular mean phase; R: median concentration.
 """
 import jax; jax.config.update("jax_enable_x64", True)
 import numpy as np, time, sys, json
-from locad_jax import protocols as pr, runner
-from locad_jax.experiments import Experiment
+from locad_jax.workflows import protocols as pr
+from locad_jax.workflows import runner
+from locad_jax.workflows.experiments import Experiment
 N = 400; P = 16; T0 = 3.68
 prot = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline", None), pr.Phase(1000, -0.35, -0.35, "adaptation", None)], 3.0)
 def case(mag, off, gain, lr):

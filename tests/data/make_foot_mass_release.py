@@ -18,7 +18,7 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import locad_jax as lj  # noqa: E402
-from locad_jax import protocols as pr  # noqa: E402
+from locad_jax.workflows import protocols as pr  # noqa: E402
 
 N_STRIDES, WINDOW, SEED = 40, 14, 3
 FIELDS = ("theta_end", "p_try", "p_good", "J", "state", "memory_M", "memory_e", "step_energy",

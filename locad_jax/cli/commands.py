@@ -1,0 +1,294 @@
+"""The ``locad`` commands: each checks its input, calls the workflow, prints what it wrote.
+
+Every command follows the same order: check the arguments (one
+``ValueError`` line, exit 2, before anything runs), choose and check the
+output folder, set up JAX (compile cache, CPU devices), run the workflow,
+write atomically, print a summary. Ctrl-C gives one line saying what was
+kept (exit 130). JAX, pandas and matplotlib are imported only by the
+commands that simulate.
+"""
+
+import contextlib
+import json
+import os
+import shlex
+
+from .. import __version__
+from .arguments import (check_cluster, check_out, cluster_flags, default_out, parse_sets,
+                        parse_theories, population_args, positive, read_run, with_components,
+                        with_vary)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, with a line saying what was kept and how to go on."""
+
+
+def compile_cache(args) -> str | None:
+    """Turn on JAX's persistent compilation cache unless switched off; returns its folder.
+    Also splits CPU work over ``--devices`` host devices when given (before JAX starts)."""
+    import jax
+
+    from ..numerics.compiler import use_cpu_devices
+
+    if getattr(args, "devices", None) is not None:
+        use_cpu_devices(args.devices)
+    if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
+        return None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "locad_jax", "jax")
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    return folder
+
+
+def start(args, name: str) -> tuple:
+    """The prologue after a command's own checks: ``(out, compile cache folder)``; the
+    output folder (``--out`` or ``runs/NAME-<timestamp>``) is checked, JAX set up."""
+    out = args.out or default_out(name)
+    check_out(out)
+    return out, compile_cache(args)
+
+
+def cmd_run(args):
+    from ..workflows.experiments import Experiment, find
+
+    if args.from_run:
+        given = [f for f, v in (("EXPERIMENT", args.experiment), ("--set", args.set),
+                                ("--participants", args.participants), ("--seed", args.seed),
+                                ("--strides", args.strides), ("--vary", args.vary),
+                                ("--with", args.with_components)) if v is not None]
+        if given:
+            raise ValueError(f"--from: {given[0]} comes from the file; give only --out or --quiet")
+        rec = read_run(args.from_run)
+        try:
+            exp = Experiment.from_dict(rec["experiment_spec"])
+            overrides = {k: v if isinstance(v, list) else float(v)
+                         for k, v in rec["overrides"].items()}
+        except (KeyError, TypeError, AttributeError) as err:
+            raise ValueError(f"--from {args.from_run}: experiment_spec or overrides is "
+                             f"malformed ({type(err).__name__}: {err})") from None
+        participants, seed, n_strides = rec["participants"], rec["seed"], rec["strides"]
+    elif args.experiment is None:
+        raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")
+    else:
+        positive(participants=args.participants, strides=args.strides)
+        exp = with_components(find(args.experiment), args.with_components)
+        overrides = parse_sets(args.set)
+        exp = with_vary(exp, args.vary, overrides)
+        participants, seed, n_strides = population_args(args, exp)
+    from ..model.config import Config, check_selected
+    from ..model.params import validate_params
+
+    validate_params(exp.params(**overrides))
+    check_selected(Config(**exp.config), exp.params(**overrides))
+    out, _ = start(args, exp.name)
+    from ..workflows import plots, runner, summary, writing
+    from ..workflows.table import column_metadata
+
+    try:
+        res = runner.run(exp, participants, seed, n_strides, overrides, progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the simulation; no files were written") from None
+    df = res.table(exp.protocol)
+    writing.write_parquet(df, os.path.join(out, "strides.parquet"),
+                          column_metadata(df.columns, exp.varied_names))
+    fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
+    writing.write_json(summary.run_record(["locad", *args.argv], exp, overrides, res, seed,
+                                          participants, n_strides),
+                       os.path.join(out, "run.json"))
+    print(summary.summary(exp, df, res.wall_s, participants, n_strides, res.fallen,
+                          res.fall_stride))
+    print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")
+
+
+def cmd_report(args):
+    if args.participants < 3:
+        raise ValueError(f"--participants={args.participants}: a t-test needs at least 3 per group")
+    out, _ = start(args, "report")
+    from ..analysis.report import run_report
+    from ..workflows.variability import parse_items
+
+    vary = parse_items(args.vary)
+    try:
+        table = run_report(out, args.participants, args.seed, progress=not args.quiet,
+                           vary=vary)
+    except KeyboardInterrupt:
+        cmd = shlex.join(["locad", "report", "--participants", str(args.participants),
+                          "--seed", str(args.seed), "--out", out]
+                         + [a for v in args.vary or [] for a in ("--vary", v)])
+        raise Interrupted(f"groups already simulated are kept in {out}/groups; resume with: "
+                          f"{cmd}") from None
+    for _, r in table.iterrows():
+        flag = "agrees" if r.agrees else "DIFFERS"
+        print(f"{r.comparison[:64]:64s} p={r.p_value:<9.3g} paper: {r.paper_direction:26s} "
+              f"found: {r.found_direction:26s} {flag}")
+    print(f"{int(table.agrees.sum())}/{len(table)} directions agree with the paper")
+    print(f"wrote {out}/report.md, table_s1.csv, comparisons.png")
+
+
+def cmd_claims(args):
+    positive(participants=args.participants, strides=args.strides, chunk_rows=args.chunk_rows)
+    check_cluster(args)
+    from ..analysis import claims
+
+    grid = claims.grid_path(args.grid)
+    spec = claims.load_grid(grid)
+    if (args.participants or spec.get("participants", 8)) < 3:
+        raise ValueError("--participants: a t-test needs at least 3 per group")
+    out, cache = start(args, "claims")
+    try:
+        with _sweep_options(args, cache) as options:
+            table, figs = claims.run_claims(grid, os.path.abspath(out) if options else out,
+                                            args.participants, args.strides,
+                                            progress=not args.quiet, chunk_rows=args.chunk_rows,
+                                            done_only=args.done_only, **options)
+    except KeyboardInterrupt:
+        cmd = ["locad", "claims", "--grid", grid, "--out", out]
+        for flag, v in (("--participants", args.participants), ("--strides", args.strides),
+                        ("--chunk-rows", args.chunk_rows)):
+            if v is not None:
+                cmd += [flag, str(v)]
+        cmd += cluster_flags(args)
+        raise Interrupted(f"sweeps already run are kept in {out}/sweeps; resume with: "
+                          f"{shlex.join(cmd)}") from None
+    s = claims.summary(table, [c for c in table.columns[1:table.columns.get_loc("figure")]])
+    for k in ("everywhere", "in part", "nowhere", "no data"):
+        print(f"agrees {k} ({len(s[k])}): " + ("; ".join(s[k]) or "none"))
+    print(f"wrote {out}/claims.csv, claims.md and {len(figs)} heat maps")
+
+
+def cmd_compare(args):
+    positive(participants=args.participants, strides=args.strides)
+    from ..workflows.experiments import find
+
+    names = parse_theories(args.theories)
+    exp = find(args.experiment)
+    participants, seed, n_strides = population_args(args, exp)
+    out, _ = start(args, f"compare-{exp.name}")
+    from ..workflows import compare
+
+    try:
+        res = compare.run_compare(exp, names, participants, seed, n_strides,
+                                  progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the simulation; no files were written") from None
+    paths = compare.write(res, exp, out, {"command": ["locad", *args.argv], "seed": seed,
+                                          "participants": participants, "strides": n_strides,
+                                          "version": __version__})
+    cols = ["theory", "initial_transient", "final_asymmetry", "after_effect",
+            "energy_change_percent", "energy_monotonicity", "time_constant", "falls"]
+    print(f"compare {exp.name}: {len(names)} theories x {participants} participants x "
+          f"{n_strides} strides in {res.wall_s:.1f} s")
+    print(res.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
+
+
+@contextlib.contextmanager
+def _sweep_options(args, cache):
+    """``run_sweep`` keyword arguments: a Dask client for --scheduler/--workers, else none."""
+    if args.scheduler is None and args.workers is None:
+        yield {}
+        return
+    from ..workflows import cluster
+
+    with cluster.connect(args.scheduler, args.workers) as client:
+        yield {"client": client, "compile_cache_dir": cache}
+
+
+def cmd_sweep(args):
+    positive(chunk_rows=args.chunk_rows)
+    check_cluster(args)
+    from .. import sweeps
+    from ..workflows import sweep
+    from ..workflows.variability import parse_items, text
+
+    args.spec = sweeps.path(args.spec)
+    vary = {k: text(d) for k, d in parse_items(args.vary).items()}   # plain data in the spec
+    spec = sweep.load_spec(args.spec, vary)
+    name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0].replace("_", "-")
+    out = args.out or os.path.join("runs", f"sweep-{name}")
+    check_out(out)
+    cache = compile_cache(args)
+    from ..analysis import sensitivity
+
+    try:
+        with _sweep_options(args, cache) as options:
+            sweep.run_sweep(args.spec, os.path.abspath(out) if options else out,
+                            progress=not args.quiet, chunk_rows=args.chunk_rows, vary=vary,
+                            **options)
+    except KeyboardInterrupt:
+        man = os.path.join(out, "manifest.json")
+        done, total = 0, "?"
+        if os.path.exists(man):
+            with open(man) as f:
+                m = json.load(f)
+            done, total = len(m["chunks"]), m["n_chunks"]
+        cmd = ["locad", "sweep", args.spec, "--out", out]
+        cmd += [a for v in args.vary or [] for a in ("--vary", v)]
+        if args.chunk_rows:
+            cmd += ["--chunk-rows", str(args.chunk_rows)]
+        cmd += cluster_flags(args)
+        raise Interrupted(f"{done} of {total} chunks done in {out}; resume with: "
+                          f"{shlex.join(cmd)}") from None
+    df = sweep.load(out)
+    figs = sensitivity.figures(df, out, title=f"sweep {name} ({spec['experiment']})")
+    falls = df.groupby(["point", "participant"]).fallen.any()
+    print(f"sweep {name}: {len(spec['points'])} points x {spec['participants']} participants, "
+          f"falls: {int(falls.sum())} of {len(falls)}")
+    print(f"wrote {out}/strides/ (Parquet dataset), manifest.json, "
+          + ", ".join(os.path.basename(f) for f in figs))
+
+
+def cmd_fit(args):
+    positive(strides=args.strides, participants_model=args.participants_model,
+             starts=args.starts, iterations=args.iterations)
+    from ..workflows import fitting
+    from ..workflows.experiments import find
+
+    names = [n.strip() for n in args.fit.split(",")]
+    fitting.transforms(names)
+    exp = find(args.experiment)
+    observed = fitting.load_observed(args.observed)
+    out, _ = start(args, f"fit-{exp.name}")
+
+    try:
+        res = fitting.fit(observed, exp, names, n_strides=args.strides, seed=args.seed,
+                          participants_model=args.participants_model, starts=args.starts,
+                          iterations=args.iterations, progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise Interrupted("during the fit; no files were written") from None
+    paths = fitting.write(res, out, {"command": ["locad", *args.argv],
+                                     "observed": os.path.abspath(args.observed)})
+    print(f"fit {exp.name}: {len(res.participants)} participants, "
+          f"{res.info['strides']} strides, K={args.participants_model}, "
+          f"{res.iterations} iterations in {res.info['wall_s']:.1f} s")
+    for n in res.names:
+        lo, hi = res.ci[n]
+        print(f"  {n}: group {res.values[n]:.4g} (95% CI {lo:.4g} .. {hi:.4g}), "
+              f"participants {', '.join(f'{v:.3g}' for v in res.participants[n])}")
+    print(f"  group loss {res.loss:.3g}, converged: {res.converged}")
+    print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
+
+
+def cmd_params(args):
+    from ..model.params import describe
+
+    print(describe())
+
+
+def cmd_components(args):
+    from ..model import registry
+    from ..model.component import SLOTS
+
+    for slot in SLOTS.values():
+        print(f"{slot.name} (Config.{slot.field}{', any number' if slot.many else ''}): {slot.doc}")
+        for c in registry.components(slot.name):
+            group = f"  [parameters: {c.group}.*]" if c.group else ""
+            print(f"  {c.name:18s} {c.doc}{group}")
+
+
+def cmd_experiments(args):
+    from ..workflows import experiments
+
+    for e in experiments.REGISTRY.values():
+        print(f"{e.name:32s} {e.figure:20s} {e.description}" + (f"  [{e.alias}]" if e.alias else ""))

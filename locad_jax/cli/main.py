@@ -1,0 +1,161 @@
+"""The ``locad`` command's parser: it parses the command line and dispatches to
+:mod:`locad_jax.cli.commands`."""
+
+import argparse
+import sys
+
+from .. import __version__
+from . import commands
+from .arguments import DEFAULT_PARTICIPANTS
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows defaults, except None ones (those say in their help what they default to)."""
+
+    def _get_help_string(self, action):
+        return action.help if action.default is None else super()._get_help_string(action)
+
+
+VARY_HELP = ("draw a parameter per participant (repeatable): lognormal:CV (mean at the "
+             "nominal value), normal:SD or normal:PCT%% (unbounded parameters only), "
+             "truncnormal:SD[:LO:HI] (truncated to the parameter's range), uniform:LO:HI, "
+             "or none; e.g. learning_rate=lognormal:0.25 (replaces the release's learning-rate "
+             "spread); recorded as a column named after the parameter")
+
+
+def cluster_options(p) -> None:
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks as tasks on the Dask "
+                   "cluster of this scheduler (e.g. tcp://10.0.0.5:8786); --out must be a "
+                   "folder every worker can write (pip install 'locad_jax[cluster]')")
+    p.add_argument("--workers", type=int, metavar="N", help="run the chunks on a local Dask "
+                   "cluster of N worker processes (one thread each)")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="locad", formatter_class=_Help,
+                                 description="LocAd locomotor adaptation simulator")
+    ap.add_argument("--version", action="version", version=f"locad_jax {__version__}")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    jax_opts = argparse.ArgumentParser(add_help=False)
+    jax_opts.add_argument("--no-compile-cache", action="store_true",
+                          help="do not use JAX's persistent compilation cache "
+                               "(also: LOCAD_NO_COMPILE_CACHE=1)")
+    jax_opts.add_argument("--quiet", action="store_true", help="no progress bar")
+    jax_opts.add_argument("--devices", type=int, metavar="N",
+                          help="split each population over N CPU devices, one per core to "
+                               "use (default: 1; the numbers are the same, bitwise)")
+
+    def command(name, fn, help, **kw):
+        p = sub.add_parser(name, help=help, description=help, formatter_class=_Help, **kw)
+        p.set_defaults(fn=fn)
+        return p
+
+    command("experiments", commands.cmd_experiments, "list the experiments")
+    command("params", commands.cmd_params, "list the parameters (--set NAME=VALUE, sweeps): "
+            "defaults, ranges, shapes, units")
+    command("components", commands.cmd_components, "list the model's components by slot "
+            "(select one with --with NAME or an experiment's [config])")
+    r = command("run", commands.cmd_run, "simulate an experiment for a population",
+                parents=[jax_opts])
+    r.add_argument("experiment", nargs="?", help="a name or release alias (see `locad "
+                   "experiments`) or a .toml file")
+    r.add_argument("--from", dest="from_run", metavar="RUN.json",
+                   help="rerun the run recorded in a run.json (same experiment, settings, "
+                        "seed, participants and strides: the same table, bitwise)")
+    r.add_argument("--participants", type=int, help=f"population size (default: "
+                                                    f"{DEFAULT_PARTICIPANTS})")
+    r.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
+    r.add_argument("--strides", type=int, help="strides to simulate (default: the "
+                                               "experiment's)")
+    r.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="change a parameter (e.g. learning_rate=2e-4); repeatable; the "
+                        "settable NAMEs, with defaults and ranges, are listed by `locad params`")
+    r.add_argument("--with", dest="with_components", action="append", metavar="NAME",
+                   help="select a component (a device, the metronome, the explicit module, "
+                        "another objective...; `locad components` lists them) in its slot; "
+                        "repeatable; its parameters are then settable with --set")
+    r.add_argument("--out", help="output folder (default: runs/<experiment>-<timestamp>)")
+    r.add_argument("--vary", action="append", metavar="NAME=DIST", help=VARY_HELP)
+    sw = command("sweep", commands.cmd_sweep, "run (or resume) a parameter sweep from a TOML spec",
+                 parents=[jax_opts])
+    sw.add_argument("spec", help="a shipped sweep by name (feedback-gains, learning-rate, "
+                    "memory-rate, sensory-noise) or a TOML spec file")
+    sw.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    sw.add_argument("--chunk-rows", type=int, help="rows (point x participant) per chunk "
+                    "(default: from the spec's memory budget); the numbers do not depend on it")
+    sw.add_argument("--vary", action="append", metavar="NAME=DIST",
+                    help=VARY_HELP.replace("(repeatable)", "at every point, added to the spec's "
+                                           "[vary] (repeatable)"))
+    cluster_options(sw)
+    rp = command("report", commands.cmd_report, "Supplementary Table 1: group comparisons",
+                 parents=[jax_opts])
+    rp.add_argument("--participants", type=int, default=16, help="participants per group")
+    rp.add_argument("--seed", type=int, default=0, help="seed of the participants' noise")
+    rp.add_argument("--out", help="output folder (default: runs/report-<timestamp>)")
+    rp.add_argument("--vary", action="append", metavar="NAME=DIST",
+                    help=VARY_HELP.replace("(repeatable)", "in every group (repeatable)"))
+    cl = command("claims", commands.cmd_claims, "claims atlas: every Table S1 and phenomena claim over "
+                 "a grid of settings (claims.csv, a heat map per claim)", parents=[jax_opts])
+    cl.add_argument("--grid", default="claims-coarse", help="a grid spec (TOML) or a shipped "
+                    "one by name (sweeps/claims/claims_coarse.toml: 8 points, 8 participants)")
+    cl.add_argument("--out", help="output folder (default: runs/claims-<timestamp>)")
+    cl.add_argument("--participants", type=int, help="participants per group and point "
+                    "(default: the grid spec's)")
+    cl.add_argument("--strides", type=int, help="cap on every experiment's strides (default: "
+                    "the experiments' own); claims whose phases are not reached get "
+                    "'insufficient data'")
+    cl.add_argument("--chunk-rows", type=int, help="rows per sweep chunk (default: from the "
+                    "memory budget); the numbers do not depend on it")
+    cl.add_argument("--done-only", action="store_true", help="simulate nothing: evaluate the "
+                    "claims whose sweeps in --out are complete (an atlas still running)")
+    cluster_options(cl)
+    cp = command("compare", commands.cmd_compare, "run one protocol under each theory (energy, "
+                 "symmetry, ...): compare.csv and one figure", parents=[jax_opts])
+    cp.add_argument("experiment", help="a name or release alias (see `locad experiments`) or "
+                    "a .toml file")
+    cp.add_argument("--participants", type=int, help=f"population size per theory (default: "
+                                                     f"{DEFAULT_PARTICIPANTS})")
+    cp.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
+    cp.add_argument("--strides", type=int, help="strides to simulate (default: the "
+                                                "experiment's)")
+    cp.add_argument("--theories", metavar="A,B", help="comma-separated theory names (default: "
+                    "all registered; docs/COMPARE.md lists them)")
+    cp.add_argument("--out", help="output folder (default: runs/compare-<experiment>-"
+                                  "<timestamp>)")
+    ft = command("fit", commands.cmd_fit, "fit parameters to observed step length asymmetry "
+                 "curves, per participant and for the group: fit.json, fits.csv, fit.png",
+                 parents=[jax_opts])
+    ft.add_argument("observed", metavar="OBSERVED.csv", help="columns participant, stride "
+                    "(0-based), step_length_asymmetry; other columns are ignored, empty "
+                    "values skipped")
+    ft.add_argument("--experiment", required=True, help="the protocol and settings the "
+                    "participants walked: a name or alias (see `locad experiments`) or a "
+                    ".toml file")
+    ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
+                    help="scalar parameters to fit (see `locad params`)")
+    ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "
+                    "observed stride)")
+    ft.add_argument("--seed", type=int, default=0, help="seed of the model participants' "
+                    "noise (common random numbers)")
+    ft.add_argument("--participants-model", type=int, default=8, metavar="K",
+                    help="simulated participants averaged into the model curve")
+    ft.add_argument("--starts", type=int, default=3, help="starting points of the group fit")
+    ft.add_argument("--iterations", type=int, default=40, help="Adam iterations")
+    ft.add_argument("--out", help="output folder (default: runs/fit-<experiment>-<timestamp>)")
+    return ap
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser().parse_args(argv)
+    args.argv = argv
+    try:
+        args.fn(args)
+    except (ValueError, OSError) as err:
+        print(f"locad: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as err:
+        print(f"locad: interrupted: {err or 'files already written are complete'}",
+              file=sys.stderr)
+        return 130
+    return 0

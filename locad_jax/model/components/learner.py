@@ -1,0 +1,283 @@
+"""The reinforcement learner (slot ``learner``, component ``least_squares``): eqs. 5-7.
+
+Over the last ``W`` strides the learner fits, by ordinary least squares with
+a constant column, the dynamics model ``x' = A x + B p + C`` and the
+performance model ``J = F x + G p + H`` (``x`` is the mid-stance state
+without its first entry, theta, which is ~0 and would make the fit
+singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
+
+The fit needs only the window's mean and centred second moment
+(:class:`Moments`); they are slid by one row per stride (:func:`slide`) and
+computed afresh every ``W`` strides (:func:`refresh`), which keeps them
+within ~1e-12 of the direct ones (``tests/test_learner_moments.py``).
+"""
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ...numerics import lazy, linalg, relax as rx, safe
+from ..component import Component, Record
+from ..hooks import Proposal
+
+#: Entries of the state used by the internal models: s without theta.
+STATE_DIMS = 4
+N_CONTROLS = 8
+
+
+#: Columns of a window row: x_i (4), p_try,i (8), x_{i+1} (4), J_i (1).
+COL_X, COL_P, COL_X_NEXT, COL_J = slice(0, 4), slice(4, 12), slice(12, 16), 16
+ROW = 17
+
+
+class Window(NamedTuple):
+    """Ring buffer of the last W strides' records; stride i is in row ``i % W``.
+
+    One (W, 17) array (a single in-place update per stride), read by name.
+    """
+
+    rows: jnp.ndarray     # (W, 17): x_i | p_try,i | x_{i+1} | J_i
+
+    @property
+    def x(self):          # (W, 4) mid-stance state x_i (s without theta)
+        return self.rows[:, COL_X]
+
+    @property
+    def p(self):          # (W, 8) controller tried, p_try,i
+        return self.rows[:, COL_P]
+
+    @property
+    def x_next(self):     # (W, 4) next mid-stance state x_{i+1}
+        return self.rows[:, COL_X_NEXT]
+
+    @property
+    def J(self):          # (W,) sensed cost J_i
+        return self.rows[:, COL_J]
+
+
+def window_row(s, p_try, s_next, J_i):
+    """The (17,) row of one stride."""
+    return jnp.concatenate([s[1:], p_try, s_next[1:], jnp.reshape(J_i, (1,))])
+
+
+class Moments(NamedTuple):
+    """Mean and centred second moment of the window's rows.
+
+    Kept up to date stride by stride (:func:`slide`): each stride replaces
+    one row, which changes the moments by a rank-3 correction in centred
+    coordinates, so no product over the whole window is formed again.
+    """
+
+    mean: jnp.ndarray     # (17,) mean row
+    m2: jnp.ndarray       # (17, 17) sum over rows of (r - mean)(r - mean)^T
+
+
+def moments(rows) -> Moments:
+    """The moments of ``rows`` (W, k), computed directly (two passes)."""
+    mean = jnp.mean(rows, axis=0)
+    c = rows - mean[None, :]
+    return Moments(mean, c.T @ c)
+
+
+def slide(m: Moments, old, new, rows) -> Moments:
+    """Moments of the window ``rows`` (W, k) after its row ``old`` (k,) was replaced
+    by ``new`` (k,); ``m`` are the moments before.
+
+    With ``a = new - mean``, ``b = old - mean`` and ``d = new - old``:
+    ``m2' = m2 + a a^T - b b^T - d d^T / W``, exact in exact arithmetic. Each
+    term is a difference from the window's mean, so its rounding is ``eps``
+    times the rows' spread about the mean, not their size. The update is
+    sensitive to error in the mean (to first order, times the rows' change),
+    so the new mean is the old one plus the mean of the rows' differences
+    from it (rounding ``eps`` of the mean once, not ``W`` times).
+    """
+    a, b, d = new - m.mean, old - m.mean, new - old
+    m2 = m.m2 + jnp.outer(a, a) - jnp.outer(b, b) - jnp.outer(d, d) / rows.shape[0]
+    return Moments(m.mean + jnp.mean(rows - m.mean[None, :], axis=0), m2)
+
+
+@jax.custom_jvp
+def refresh(m: Moments, rows, due) -> Moments:
+    """``moments(rows)`` where ``due`` (() bool), else ``m``.
+
+    The direct moments are computed only when due (:func:`locad_jax.lazy.when`:
+    under ``vmap`` when any participant is due; they share the stride index,
+    so all are due at the same strides). Its derivative is that of the select.
+    """
+    return lazy.when(due, lambda: moments(rows), m)
+
+
+@refresh.defjvp
+def _refresh_jvp(primals, tangents):
+    m, rows, due = primals
+    return jax.jvp(lambda m, rows: jax.tree_util.tree_map(
+        lambda x, y: jnp.where(due, x, y), moments(rows), m), (m, rows), tangents[:2])
+
+
+class LearnerState(NamedTuple):
+    """State of the learner."""
+
+    g: jnp.ndarray        # (8,) gradient estimate (0 until the window is full)
+    window: Window
+    moments: Moments      # of window.rows
+
+
+def init(window: int) -> LearnerState:
+    """Zero gradient and an empty window of ``window`` strides."""
+    z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
+    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)), Moments(z(ROW), z(ROW, ROW)))
+
+
+def from_window(g, rows) -> LearnerState:
+    """A learner state with gradient ``g`` (8,) and window rows ``rows`` (W, 17)."""
+    return LearnerState(g, Window(rows), moments(rows))
+
+
+def fit(m: Moments, newest, n_z: int, valid=True):
+    """Least-squares coefficients of the last ``k - n_z`` columns on the first ``n_z``
+    (with an intercept), from the rows' moments.
+
+    The centring absorbs the constant column exactly; the regressors are
+    scaled to unit norm before the normal equations are solved by a
+    Cholesky factorisation (:func:`locad_jax.linalg.spd_solve`): fixed-size,
+    vmappable work whose error (~cond^2 eps, ~1e-8 relative at the collinear
+    strides after a split) is far below the learner's sensitivity.
+
+    Args:
+      m: moments of the rows (:class:`Moments`).
+      newest: (k,) the newest row (for its residual).
+      n_z: static number of regressors.
+      valid: () bool; where False (window not yet full) the fit is replaced
+        by a harmless identity system, so that no NaN enters gradients.
+
+    Returns:
+      ``(beta (n_z, m), intercept (m,), newest residual (m,))``.
+    """
+    zm, ym = m.mean[:n_z], m.mean[n_z:]
+    var = jnp.diagonal(m.m2)[:n_z]
+    pos = var > 0
+    scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+    lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
+    rhs = jnp.where(valid, m.m2[:n_z, n_z:] / scale[:, None], 0.0)
+    beta = linalg.spd_solve(lhs, rhs) / scale[:, None]
+    return beta, ym - zm @ beta, (newest[n_z:] - ym) - (newest[:n_z] - zm) @ beta
+
+
+def least_squares(Z, Y, valid=True, newest=-1):
+    """Least-squares coefficients of ``Y ~ Z beta + intercept`` (:func:`fit` of their moments).
+
+    Args:
+      Z: (W, n) regressors (no constant column).
+      Y: (W, m) targets.
+      valid: () bool (see :func:`fit`).
+      newest: row of the newest record (for its residual).
+
+    Returns:
+      ``(beta (n, m), intercept (m,), newest residual (m,))``.
+    """
+    rows = jnp.concatenate([Z, Y], axis=1)
+    return fit(moments(rows), rows[newest], Z.shape[1], valid)
+
+
+def asymptotic_gradient(A, B, F, G, internal_model: bool):
+    """Gradient of the steady-state cost (eq. 7): (8,).
+
+    Args:
+      A: (4, 4), B: (4, 8) dynamics model; F: (4,), G: (8,) cost model.
+      internal_model: static; False returns G (one-stride gradient).
+    """
+    if not internal_model:
+        return G
+    z = linalg.small_solve((jnp.eye(A.shape[0]) - A).T, F)
+    return B.T @ z + G
+
+
+def model_gradient(beta, internal_model: bool):
+    """The gradient (8,) from the fitted coefficients ``beta`` (12, 5) of
+    ``[x_next | J]`` on ``[x | p]`` (:func:`asymptotic_gradient`)."""
+    nx = STATE_DIMS
+    A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
+    F, G = beta[:nx, nx], beta[nx:, nx]
+    return asymptotic_gradient(A, B, F, G, internal_model)
+
+
+def gradient_step(g, learning_rate, radius, relax: float = 0.0):
+    """``-alpha g``, rescaled to length ``radius`` if longer (trust region).
+
+    ``relax`` > 0: the smooth clip :func:`locad_jax.relax.clip_factor`.
+    """
+    dg = -learning_rate * g
+    norm = safe.norm(dg)
+    if relax:
+        return dg * rx.clip_factor(norm, radius, relax)
+    return dg * jnp.where(norm > radius, safe.divide(radius, norm), 1.0)
+
+
+def propose(state: LearnerState, params, relax: float = 0.0):
+    """Steps 1-2: the gradient step with its trust region ``r = rho sigma sqrt(8)``: (8,)."""
+    radius = params.trust_region * params.exploration * math.sqrt(N_CONTROLS)
+    return gradient_step(state.g, params.learning_rate, radius, relax)
+
+
+def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
+    """Steps 8-11: record stride ``i`` in the window and refit once it is full.
+
+    Args:
+      state: learner state before stride ``i``.
+      i: () int, 0-based stride index.
+      s, s_next: (5,) mid-stance states before and after the stride.
+      p_try: (8,) controller tried; J: () sensed cost.
+      keep: () bool; where True (a fallen walker) the window row is not overwritten.
+      params: traced parameters; config: static configuration.
+
+    Returns:
+      ``(state, newest residual of the J model)``.
+    """
+    W = config.window
+    pos = i % W
+    old = state.window.rows[pos]
+    row = jnp.where(keep, old, window_row(s, p_try, s_next, J))
+    win = Window(jax.lax.dynamic_update_index_in_dim(state.window.rows, row, pos, 0))
+    # moments: slid every stride, computed afresh once the whole window has been replaced
+    mom = refresh(slide(state.moments, old, row, win.rows), win.rows, pos == W - 1)
+    full = i + 1 > W
+    beta, _, res = fit(mom, row, COL_X_NEXT.start, full)
+    g_fit, resid = model_gradient(beta, config.internal_model), res[STATE_DIMS]
+    if config.prediction_error_gate:
+        thr = params.prediction_error_threshold
+        if config.relax:   # smooth gate on the scale of the threshold (an infinite one: open)
+            fin = jnp.isfinite(thr) & (thr > 0)
+            thr_s = jnp.where(fin, thr, 1.0)
+            keep = rx.step(thr_s - jnp.abs(resid), config.relax, thr_s)
+            g_fit = g_fit * jnp.where(fin, keep, jnp.where(thr > 0, 1.0, 0.0))
+        else:
+            g_fit = jnp.where(jnp.abs(resid) > thr, 0.0, g_fit)
+    return LearnerState(jnp.where(full, g_fit, state.g), win, mom), resid
+
+
+def _propose(state: LearnerState, inputs, params):
+    return state, Proposal(propose(state, params, inputs.config.relax), state.g)
+
+
+def _update(state: LearnerState, inputs, params):
+    new, resid = update(state, inputs.i, inputs.s, inputs.p_try, inputs.s_next, inputs.J,
+                        inputs.stop, params, inputs.config)
+    return new, resid
+
+
+def _record(state: LearnerState, inputs, params):
+    return state, {"grad": state.g}
+
+
+#: The release's learner: rolling least squares over ``Config.window`` strides, the
+#: asymptotic gradient through the internal model (eq. 7), a trust-region step.
+COMPONENT = Component(
+    "least_squares", "learner",
+    hooks={"propose": _propose, "update": _update, "record": _record},
+    init=lambda params, start: init(start.config.window),
+    records=(Record("grad", (N_CONTROLS,), "cost units per controller unit",
+                    "the learner's gradient estimate after the stride (0 until the window is full)"),),
+    doc="rolling least squares over the last W strides, eq. 7's asymptotic gradient",
+)

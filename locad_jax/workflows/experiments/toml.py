@@ -1,0 +1,171 @@
+"""Experiments from TOML files, in the vocabulary of the built-in ones (docs/EXPERIMENTS.md)."""
+
+from __future__ import annotations
+
+import math
+
+try:
+    import tomllib
+except ModuleNotFoundError:   # Python < 3.11
+    import tomli as tomllib
+
+from .. import protocols as pr
+from .experiment import Experiment
+
+
+def read_toml(path) -> dict:
+    """A TOML file as a dict; ValueError naming the file if it is missing or not TOML."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: TOML syntax error: {err}") from None
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read: {err.strerror or err}") from None
+
+
+def number(path, field: str, value, integer: bool = False, minimum: float | None = None):
+    """``value`` checked to be a number (an integer, >= ``minimum``); ValueError names
+    the file and the field."""
+    kind = "an integer" if integer else "a number"
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or (integer and (not math.isfinite(value) or value != int(value)))):
+        raise ValueError(f"{path}: {field} = {value!r} is not {kind}")
+    if minimum is not None and not value >= minimum:
+        raise ValueError(f"{path}: {field} = {value!r} must be >= {minimum}")
+    return int(value) if integer else float(value)
+
+
+def load_toml(path) -> Experiment:
+    """A user experiment from TOML, in the vocabulary of the built-in ones::
+
+        name = "my-split"
+        description = "one-minute split"
+        strides = 600
+        ramp_s = 10
+        speeds_in = "m/s"            # or "nondim" (default)
+        learning_rate_spread = 0.0
+        [vary]                       # per-participant distributions (locad_jax.workflows.variability)
+        learning_rate = "lognormal:0.25"
+        [config]                     # components by slot and switches (locad_jax.Config fields)
+        objective = "energy"
+        devices = ["exo"]
+        [settings]                   # Params names (`locad params`)
+        learning_rate = 2e-4
+        exo = { magnitude = 0.2 }    # or "exo.magnitude" = 0.2
+        [[phase]]
+        seconds = 120                # or minutes = 2
+        v1 = -1.1
+        v2 = -1.1                    # default: v1
+        label = "baseline"
+        [[phase]]
+        seconds = 60
+        v1 = -1.5
+        v2 = -0.75
+        label = "adaptation"
+
+    Raises:
+      ValueError: one line naming the file and the field.
+    """
+    from ...model.config import Config, check_selected
+    from ...model.params import validate_params
+
+    d = read_toml(path)
+    known = {"name", "description", "figure", "strides", "ramp_s", "speeds_in", "leg_length",
+             "learning_rate_spread", "settings", "phase", "config", "vary", "imports"}
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown key {sorted(unknown)[0]!r}; known: {sorted(known)}")
+    for req in ("name", "strides", "phase"):
+        if req not in d:
+            raise ValueError(f"{path}: missing {req!r}")
+    import_modules(path, d.get("imports", []))
+    if not isinstance(d["phase"], list) or not d["phase"]:
+        raise ValueError(f"{path}: phase: give one or more [[phase]] tables")
+    phases = []
+    for j, ph in enumerate(d["phase"]):
+        where = f"phase {j + 1}"
+        bad = set(ph) - {"seconds", "minutes", "v1", "v2", "label", "ramp_s"}
+        if bad:
+            raise ValueError(f"{path}: {where}: unknown key {sorted(bad)[0]!r}")
+        for req in ("v1", "seconds" if "minutes" not in ph else "minutes"):
+            if req not in ph:
+                raise ValueError(f"{path}: {where}: missing {req!r}")
+        secs = (number(path, f"{where} seconds", ph["seconds"], minimum=0) if "seconds" in ph
+                else 60.0 * number(path, f"{where} minutes", ph["minutes"], minimum=0))
+        v1 = number(path, f"{where} v1", ph["v1"])
+        v2 = number(path, f"{where} v2", ph.get("v2", v1))
+        ramp = None if "ramp_s" not in ph else number(path, f"{where} ramp_s", ph["ramp_s"],
+                                                      minimum=0)
+        phases.append(pr.Phase(secs, v1, v2, str(ph.get("label", "")), ramp))
+    if d.get("speeds_in", "nondim") not in ("nondim", "m/s"):
+        raise ValueError(f"{path}: speeds_in = {d['speeds_in']!r}: 'nondim' or 'm/s'")
+    protocol = pr.Protocol(phases, ramp_s=number(path, "ramp_s", d.get("ramp_s", 10.0), minimum=0),
+                           leg_length=number(path, "leg_length", d.get("leg_length", 0.95),
+                                             minimum=1e-9),
+                           speeds_in=d["speeds_in"] if "speeds_in" in d else "nondim")
+    settings = {}
+    for k, v in d.get("settings", {}).items():
+        for name, value in (v.items() if isinstance(v, dict) else [(None, v)]):
+            key = k if name is None else f"{k}.{name}"
+            settings[key] = number(path, f"[settings] {key}", value)
+    if not isinstance(d.get("config", {}), dict):
+        raise ValueError(f"{path}: config: give a [config] table of Config fields")
+    config = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("config", {}).items()}
+    try:
+        Config(**config)
+    except TypeError as err:
+        raise ValueError(f"{path}: [config] {err}") from None
+    except ValueError as err:
+        raise ValueError(f"{path}: [config] {err}") from None
+    exp = Experiment(str(d["name"]), "", str(d.get("figure", "user")),
+                     str(d.get("description", "")), protocol,
+                     number(path, "strides", d["strides"], integer=True, minimum=1), settings,
+                     number(path, "learning_rate_spread", d.get("learning_rate_spread", 0.0),
+                            minimum=0), config)
+    if not isinstance(d.get("vary", {}), dict):
+        raise ValueError(f"{path}: vary: give a [vary] table of NAME = \"DIST\"")
+    try:
+        protocol.knots()
+        validate_params(exp.params())
+        check_selected(Config(**config), exp.params())
+    except ValueError as err:
+        raise ValueError(f"{path}: [settings] {err}" if "parameter" in str(err)
+                         else f"{path}: {err}") from None
+    try:
+        exp = exp.with_vary(d.get("vary", {}))
+        validate_vary(exp)
+    except ValueError as err:
+        raise ValueError(f"{path}: [vary] {err}") from None
+    return exp
+
+
+def import_modules(path, modules) -> None:
+    """Import the modules an experiment file names in ``imports`` (its own components,
+    registered when imported), with the file's folder on the module search path."""
+    import importlib
+    import os
+    import sys
+
+    if not isinstance(modules, list) or not all(isinstance(m, str) for m in modules):
+        raise ValueError(f"{path}: imports = {modules!r}: give a list of module names")
+    folder = os.path.dirname(os.path.abspath(path))
+    if modules and folder not in sys.path:
+        sys.path.insert(0, folder)
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except Exception as err:
+            raise ValueError(f"{path}: imports: cannot import {name!r}: "
+                             f"{type(err).__name__}: {err}") from None
+
+
+def validate_vary(exp: Experiment, **overrides) -> None:
+    """Check the experiment's distributions against the ranges at its nominal values."""
+    from ...model.params import flat_params
+    from .. import variability as va
+
+    nominal = flat_params(exp.params(**overrides))
+    for name, d in exp.varied.items():
+        if isinstance(d, va.Dist):
+            va.validate(name, d, nominal[name])

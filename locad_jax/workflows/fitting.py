@@ -1,0 +1,638 @@
+"""Fitting the model to observed step-length-asymmetry curves (``locad fit``).
+
+Workflow layer (pandas): :func:`load_observed` reads and checks a table of
+observed curves, :func:`fit` fits named parameters per participant and for
+the group.
+
+Method (also written into ``fit.json``):
+
+* **Model curve.** The population-averaged simulated step length asymmetry
+  of ``participants_model`` (K) simulated participants with common random
+  numbers: the same K keys (from ``seed``) at every evaluation, so the loss
+  is a deterministic, smoother function of the parameters. The asymmetry is
+  :func:`locad_jax.measures.step_length_asymmetry` of the records
+  ``theta_end`` and ``v_belt``, the table's ``step_length_asymmetry``
+  (tested equal); participants that fell are left out of the average from
+  their fall on.
+* **Loss.** Mean squared difference between the model curve and the
+  observed values at the observed strides: per participant over its own
+  strides, for the group over every participant's strides pooled.
+* **Optimiser.** Adam (``optax.adam``) in a free space: log for parameters
+  bounded below by 0 (``params.specs()``), logit of the scaled value for
+  ones bounded on both sides, the value itself otherwise. Every fit unit
+  (the group, each participant) and every start runs in one batch; Adam is
+  elementwise, so that is exactly independent runs. Multiple starts
+  (``starts``, spread around the experiment's values); the start with the
+  lowest final loss is kept.
+* **Gradient.** Forward mode (``jax.jvp``, one per fitted parameter) through
+  :func:`locad_jax.simulate_population_traced`; the loss and its gradient
+  are :func:`loss_and_grad`, the one function to replace by another
+  gradient (reverse mode, relaxed switches).
+* **Intervals.** Bootstrap over participants of the per-participant fits:
+  resample participants with replacement, take the mean of their fitted
+  values in the free space; the group interval is the group fit shifted by
+  that distribution's 2.5 and 97.5 percentiles about its mean (basic
+  bootstrap percentiles, transformed back). It needs >= 2 participants.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import __version__
+from ..model.config import Config
+from ..model.params import broadcast, flat_params, replace_params, specs, validate_params
+from ..numerics import compiler
+from ..population.differentiable import forward_gradients
+from ..population.inputs import check_run
+from ..population.simulation import simulate_population_traced
+from ..population.streams import participant_keys
+from . import writing
+from .experiments import Experiment, find
+from .measures import step_length_asymmetry
+
+#: Fewest valid strides a participant needs in the observed table.
+MIN_STRIDES = 10
+#: The table's columns that must be present.
+REQUIRED = ("participant", "stride", "step_length_asymmetry")
+METHOD = ("Adam (optax.adam) on the mean squared difference between the observed step "
+          "length asymmetry and the model's, the average over participants_model simulated "
+          "participants with common random numbers (the same keys every evaluation); "
+          "forward-mode gradients (jax.jvp); log space for positive parameters; several "
+          "starts, the best kept")
+INTERVAL = ("95% basic bootstrap over participants of the per-participant fits: participants "
+            "resampled with replacement, mean of their fitted values in the free (log) space, "
+            "the group fit shifted by the 2.5/97.5 percentiles of that mean about its average")
+
+
+# --- Observed data ---------------------------------------------------------------
+
+def load_observed(path):
+    """Observed curves from a CSV (or Parquet) file, checked.
+
+    Columns ``participant``, ``stride`` (0-based stride index, as the
+    simulation's table) and ``step_length_asymmetry`` are required; other
+    columns are kept. Rows whose stride or asymmetry is empty (NaN) are
+    ignored. Each participant needs at least :data:`MIN_STRIDES` valid
+    strides.
+
+    Returns:
+      DataFrame sorted by participant and stride: ``participant`` (as read),
+      ``stride`` (int), ``step_length_asymmetry`` (float) and the others.
+
+    Raises:
+      ValueError: naming the file, the column and the problem (missing
+        column, non-numeric or non-integer value, duplicated
+        (participant, stride), too few strides, no data).
+    """
+    import pandas as pd
+
+    path = os.fspath(path)
+    try:
+        if path.endswith(".parquet"):
+            df = pd.read_parquet(path)
+        else:
+            df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"{path}: cannot read as a table: {err}") from None
+    return check_observed(df, path)
+
+
+def _plain(x):
+    """A numpy scalar as the Python value (for messages)."""
+    return x.item() if hasattr(x, "item") else x
+
+
+def check_observed(df, where: str = "observed"):
+    """The checks and cleaning of :func:`load_observed` on a DataFrame (``where``
+    names it in messages)."""
+    import pandas as pd
+
+    df = df.copy()
+    missing = [c for c in REQUIRED if c not in df.columns]
+    if missing:
+        raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
+                         f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns))})")
+    if df["participant"].isna().any():
+        row = int(np.flatnonzero(df["participant"].isna())[0])
+        raise ValueError(f"{where}: column 'participant' is empty in row {row + 1}")
+    for col in ("stride", "step_length_asymmetry"):
+        num = pd.to_numeric(df[col], errors="coerce")
+        bad = num.isna() & df[col].notna()
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: column {col!r} has a non-numeric value "
+                             f"{df[col].iloc[row]!r} in row {row + 1}")
+        df[col] = num.astype(float)
+    df = df[df["stride"].notna() & df["step_length_asymmetry"].notna()]
+    s = df["stride"].to_numpy()
+    bad = (s != np.round(s)) | (s < 0) | ~np.isfinite(s)
+    if bad.any():
+        raise ValueError(f"{where}: column 'stride' must hold integers >= 0 (0-based stride "
+                         f"index), got {s[np.flatnonzero(bad)[0]]!r}")
+    if not np.isfinite(df["step_length_asymmetry"].to_numpy()).all():
+        raise ValueError(f"{where}: column 'step_length_asymmetry' has an infinite value")
+    df["stride"] = df["stride"].astype(np.int64)
+    dup = df.duplicated(["participant", "stride"])
+    if dup.any():
+        r = df[dup].iloc[0]
+        raise ValueError(f"{where}: columns 'participant', 'stride': participant "
+                         f"{_plain(r['participant'])!r} has stride {int(r['stride'])} twice")
+    if df.empty:
+        raise ValueError(f"{where}: column 'step_length_asymmetry': no valid rows")
+    counts = df.groupby("participant").size()
+    few = counts[counts < MIN_STRIDES]
+    if len(few):
+        raise ValueError(f"{where}: column 'step_length_asymmetry': participant "
+                         f"{_plain(few.index[0])!r} has {int(few.iloc[0])} valid strides, needs at "
+                         f"least {MIN_STRIDES}")
+    return df.sort_values(["participant", "stride"]).reset_index(drop=True)
+
+
+# --- Free-space transforms -------------------------------------------------------
+
+class Transform(NamedTuple):
+    """A fitted parameter's map to and from the optimiser's free space."""
+
+    name: str
+    kind: str          # "log", "logit" or "identity"
+    lo: float | None
+    hi: float | None
+
+    def to_free(self, x):
+        x = np.asarray(x, float)
+        if self.kind == "log":
+            return np.log(x - self.lo)
+        if self.kind == "logit":
+            u = (x - self.lo) / (self.hi - self.lo)
+            return np.log(u) - np.log1p(-u)
+        return x
+
+    def from_free(self, z):
+        import jax.numpy as jnp
+
+        if self.kind == "log":
+            return self.lo + jnp.exp(z)
+        if self.kind == "logit":
+            return self.lo + (self.hi - self.lo) * (1.0 / (1.0 + jnp.exp(-z)))
+        return z
+
+
+def transforms(names) -> list:
+    """One :class:`Transform` per name, from the parameter tree's ranges; ValueError
+    names an unknown or non-scalar parameter."""
+    known = specs()
+    out = []
+    if not names:
+        raise ValueError("fit: name at least one parameter")
+    if len(set(names)) != len(names):
+        raise ValueError(f"fit {','.join(names)}: a parameter is named twice")
+    for n in names:
+        if n not in known:
+            raise ValueError(f"fit {n}: unknown parameter (`locad params` lists them)")
+        s = known[n].spec
+        if s.shape:
+            raise ValueError(f"fit {n}: only scalar parameters can be fitted (shape {s.shape})")
+        lo = None if s.lo is None else float(s.lo)
+        hi = None if s.hi is None else float(s.hi)
+        kind = ("logit" if lo is not None and hi is not None else
+                "log" if lo is not None else "identity")
+        out.append(Transform(n, kind, lo, hi))
+    return out
+
+
+# --- The model's curve and the loss ----------------------------------------------
+
+def model_sla(records):
+    """(K, R) step length asymmetry of the records ``theta_end`` (K, R, 2) and
+    ``v_belt`` (K, R, 2): the table's ``step_length_asymmetry``, in JAX (NaN from a
+    participant's fall on, as the table)."""
+    import jax.numpy as jnp
+
+    sla = step_length_asymmetry(records["theta_end"], records["v_belt"])
+    return jnp.where(records["fallen"], jnp.nan, sla)
+
+
+def population_curve(records):
+    """(R,) mean of :func:`model_sla` over participants still walking (NaN where none is)."""
+    import jax.numpy as jnp
+
+    sla = model_sla(records)
+    ok = jnp.isfinite(sla)
+    n = ok.sum(axis=0)
+    return jnp.where(n > 0, jnp.where(ok, sla, 0.0).sum(axis=0) / jnp.maximum(n, 1), jnp.nan)
+
+
+class Problem(NamedTuple):
+    """Everything a loss evaluation needs besides the free parameters (built by
+    :func:`problem`)."""
+
+    keys: object          # (K,) model participants' keys (common random numbers)
+    params: object        # Params, every leaf (K,) + its shape
+    schedule: object      # BeltSchedule, shared or (K, ...)
+    config: object        # resolved Config (records theta_end, v_belt, fallen)
+    transforms: tuple     # Transform per fitted name
+    scale: tuple          # per name: None, or (K,) per-participant factors (learning-rate spread)
+    strides: np.ndarray   # (R,) observed stride indices (sorted, unique)
+    observed: np.ndarray  # (P, R) observed values (0 where missing)
+    weights: np.ndarray   # (U, P, R) weight of each observation in each unit's loss
+
+
+def unit_losses(z, prob: Problem):
+    """``(losses (U,), curves (U, R))`` of each fit unit at free parameters ``z``
+    (U, n): for unit u, the weighted mean squared difference between the model
+    curve at ``z[u]`` (at the observed strides) and the observed values. The
+    model runs U x K participants in one batch."""
+    import jax
+    import jax.numpy as jnp
+
+    U, K = z.shape[0], prob.keys.shape[0]
+    tile = lambda a: jnp.reshape(jnp.broadcast_to(a, (U,) + a.shape), (U * a.shape[0],) + a.shape[1:])
+    params = jax.tree_util.tree_map(tile, prob.params)
+    for i, tr in enumerate(prob.transforms):
+        v = jnp.repeat(tr.from_free(z[:, i]), K)
+        if prob.scale[i] is not None:
+            v = v * jnp.tile(jnp.asarray(prob.scale[i]), U)
+        params = replace_params(params, **{tr.name: v})
+    sched = prob.schedule
+    if jnp.ndim(sched.t) == 2:
+        sched = jax.tree_util.tree_map(tile, sched)
+    res = simulate_population_traced(tile(prob.keys), params, sched, prob.config)
+    recs = {k: jnp.reshape(v, (U, K) + v.shape[1:]) for k, v in res.records.items()}
+    curve = jax.vmap(population_curve)(recs)[:, prob.strides]          # (U, R)
+    curve = jnp.where(jnp.isfinite(curve), curve, 1.0)                  # all fell: a large miss
+    resid = curve[:, None, :] - prob.observed[None]                     # (U, P, R)
+    w = prob.weights
+    return (w * resid ** 2).sum(axis=(1, 2)) / w.sum(axis=(1, 2)), curve
+
+
+def loss_and_grad(z, prob: Problem):
+    """``(losses (U,), gradients (U, n), curves (U, R))`` at free parameters ``z`` (U, n).
+
+    Forward mode (:func:`locad_jax.population.differentiable.forward_gradients`:
+    the units' losses are separate, so one tangent per fitted parameter gives
+    every unit's own partial derivative).
+    """
+    return forward_gradients(lambda zz: unit_losses(zz, prob), z)
+
+
+_STATIC = ("config", "transforms")
+
+
+def _split(prob: Problem):
+    """``(arrays, static)`` of a problem: its array fields (a dict) and the hashable
+    rest, so that one compiled program serves every fit of the same shapes."""
+    d = prob._asdict()
+    return ({k: v for k, v in d.items() if k not in _STATIC},
+            tuple(d[k] for k in _STATIC))
+
+
+def _loss_and_grad_flat(z, arrays, static):
+    return loss_and_grad(z, Problem(**arrays, **dict(zip(_STATIC, static))))
+
+
+_loss_and_grad_jit = compiler.jit(_loss_and_grad_flat, static_argnames=("static",))
+
+
+# --- The fit ---------------------------------------------------------------------
+
+class FitResult(NamedTuple):
+    """Result of :func:`fit`.
+
+    Attributes:
+      names: fitted parameters.
+      values: ``{name: group value}``.
+      ci: ``{name: (low, high)}`` 95% interval of the group value (NaN with
+        fewer than 2 participants).
+      participants: DataFrame, one row per participant: ``participant``, one
+        column per fitted parameter, ``loss``, ``converged``.
+      loss: the group fit's loss (mean squared difference).
+      converged: whether the group fit converged.
+      iterations: Adam iterations run.
+      curves: DataFrame ``unit`` ("group" or the participant), ``stride``,
+        ``model`` (fitted curve), of each unit at the observed strides.
+      observed: the observed table used.
+      info: method, interval, experiment, strides, seed, K, starts, timing.
+    """
+
+    names: tuple
+    values: dict
+    ci: dict
+    participants: object
+    loss: float
+    converged: bool
+    iterations: int
+    curves: object
+    observed: object
+    info: dict
+
+
+def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
+            start_values=None):
+    """The :class:`Problem` of fitting ``names`` to ``observed`` (checked)."""
+    import jax.numpy as jnp
+
+    trs = transforms(names)
+    keys = participant_keys(seed, participants_model)
+    params, schedule = experiment.population(keys, **(start_values or {}))
+    validate_params(params, participants_model)
+    flat = flat_params(params)
+    scale = []
+    for tr in trs:
+        if tr.name in experiment.varied:
+            raise ValueError(f"fit {tr.name}: experiment {experiment.name!r} draws it per "
+                             "participant (varied); it cannot be fitted")
+        v = np.asarray(flat[tr.name], float)
+        if v.ndim and experiment.learning_rate_spread and tr.name == "learning_rate":
+            base = float(experiment.params(**(start_values or {})).learning_rate)
+            scale.append(v / base)
+        else:
+            scale.append(None)
+    params = broadcast(params, participants_model)
+    params, schedule, config, _ = check_run(
+        params, schedule, Config(n_strides=n_strides, record=("theta_end", "v_belt", "fallen"),
+                                 **experiment.config), participants_model)
+    obs = observed[observed["stride"] < n_strides]
+    parts = list(dict.fromkeys(obs["participant"]))
+    strides = np.unique(obs["stride"].to_numpy())
+    P, R = len(parts), len(strides)
+    Y = np.zeros((P, R))
+    M = np.zeros((P, R))
+    pi = {p: j for j, p in enumerate(parts)}
+    ri = np.searchsorted(strides, obs["stride"].to_numpy())
+    pj = np.array([pi[p] for p in obs["participant"]])
+    Y[pj, ri] = obs["step_length_asymmetry"].to_numpy()
+    M[pj, ri] = 1.0
+    W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None]])   # group, then each
+    return Problem(keys, params, schedule, config, tuple(trs),
+                   tuple(None if x is None else jnp.asarray(x) for x in scale),
+                   jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W)), parts
+
+
+def start_points(z0, starts: int, spread: float = 0.7) -> np.ndarray:
+    """(starts, n) starting points in the free space: the first ``z0`` (n,), the
+    others offset by up to +-``spread`` (a factor 2 in log space) in turn above and
+    below, each parameter's offsets in a different order."""
+    z0 = np.asarray(z0, float)
+    if starts == 1:
+        return z0[None]
+    k = np.arange(1, starts)
+    offs = np.concatenate([[0.0], spread * np.where(k % 2, 1, -1) * np.ceil(k / 2)
+                           / np.ceil((starts - 1) / 2)])
+    out = np.empty((starts, len(z0)))
+    for i in range(len(z0)):
+        out[:, i] = z0[i] + (offs if i % 2 == 0 else np.concatenate([[0.0], -offs[1:]]))
+    return out
+
+
+def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = None,
+        seed: int = 0, participants_model: int = 8, starts: int = 3,
+        participant_starts: int = 1, iterations: int = 40,
+        step: float = 0.1, tol: float = 0.03, bootstrap: int = 2000,
+        start_values: dict | None = None, progress: bool = False) -> FitResult:
+    """Fit parameters to observed step length asymmetry, per participant and for the group.
+
+    Args:
+      observed: a DataFrame (checked as :func:`load_observed`) or a file path.
+      experiment: an :class:`~locad_jax.experiments.Experiment` or its name.
+      names: scalar parameters to fit (dotted names of ``locad params``).
+      n_strides: strides simulated (default: up to the last observed stride);
+        observed strides at or beyond it are ignored.
+      seed: seed of the K model participants' keys (common random numbers).
+      participants_model: K, simulated participants averaged into the model curve.
+      starts: starting points of the group fit (the experiment's values, or
+        ``start_values``, then offsets up to a factor 2 in log space); the
+        lowest loss reached is kept.
+      participant_starts: starting points of each participant's fit (the
+        first of the group's).
+      iterations: Adam iterations.
+      step: Adam's step size in the free space (cosine-decayed to 10%).
+      tol: converged when the last 5 iterates of the kept run lie within
+        ``tol`` of the kept point in the free space (3% in log space); never
+        with fewer than 5 iterations.
+      bootstrap: bootstrap resamples of participants for the group's interval.
+      start_values: parameter values to start from instead of the experiment's.
+      progress: print one line per 10 iterations.
+
+    Returns:
+      :class:`FitResult`.
+    """
+    import jax.numpy as jnp
+    import optax
+    import pandas as pd
+
+    t0 = time.perf_counter()
+    if not isinstance(observed, pd.DataFrame):
+        observed = load_observed(observed)
+    else:
+        observed = check_observed(observed)
+    exp = experiment if isinstance(experiment, Experiment) else find(experiment)
+    names = tuple(names)
+    for flag, v, lo in (("participants_model", participants_model, 1), ("starts", starts, 1),
+                        ("participant_starts", participant_starts, 1),
+                        ("iterations", iterations, 1), ("bootstrap", bootstrap, 0)):
+        if not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"fit {flag}={v!r}: must be an integer >= {lo}")
+    last = int(observed["stride"].max())
+    n_strides = last + 1 if n_strides is None else int(n_strides)
+    if n_strides < 1:
+        raise ValueError(f"fit n_strides={n_strides}: must be >= 1")
+    kept = observed[observed["stride"] < n_strides]
+    few = kept.groupby("participant").size().reindex(observed["participant"].unique(), fill_value=0)
+    if (few < MIN_STRIDES).any():
+        raise ValueError(f"fit n_strides={n_strides}: participant {_plain(few.index[few < MIN_STRIDES][0])!r} "
+                         f"keeps {int(few.min())} observed strides below it, needs {MIN_STRIDES}")
+    prob, parts = problem(kept, exp, names, n_strides, seed, participants_model, start_values)
+    trs = prob.transforms
+    base = exp.params(**(start_values or {}))
+    z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
+    if not np.all(np.isfinite(z0)):
+        bad = trs[int(np.flatnonzero(~np.isfinite(z0))[0])]
+        raise ValueError(f"fit {bad.name}: its starting value is on its range's edge; give "
+                         "start_values inside the range")
+    U = 1 + len(parts)
+    # Rows of the batch: the group from `starts` points, each participant from
+    # `participant_starts` of them (the first ones); Adam is elementwise, so every
+    # row is an independent run.
+    pts = start_points(z0, max(starts, participant_starts))
+    unit = np.array([0] * starts + [u for u in range(1, U) for _ in range(participant_starts)])
+    which = np.array(list(range(starts)) + list(range(participant_starts)) * (U - 1))
+    z = jnp.asarray(pts[which])
+    prob_b = prob._replace(weights=jnp.asarray(np.asarray(prob.weights)[unit]))
+    sched = optax.cosine_decay_schedule(step, iterations, alpha=0.1)
+    opt = optax.adam(sched)
+
+    state = opt.init(z)
+    rows = len(unit)
+    best_loss = np.full(rows, np.inf)
+    best_z = np.asarray(z).copy()
+    best_curve = np.full((rows, len(prob.strides)), np.nan)
+    path = []
+    t_fit = time.perf_counter()
+    for it in range(iterations):
+        zc = np.asarray(z)
+        val, g, curve = _loss_and_grad_jit(z, *_split(prob_b))
+        upd, state = opt.update(g, state, z)
+        z = optax.apply_updates(z, upd)
+        val = np.asarray(val)
+        path.append(zc)
+        better = np.isfinite(val) & (val < best_loss)
+        best_loss[better], best_z[better] = val[better], zc[better]
+        best_curve[better] = np.asarray(curve)[better]
+        if it == 0:
+            t_first = time.perf_counter() - t_fit
+            initial = val[:starts].tolist()
+        if progress and (it % 10 == 0 or it == iterations - 1):
+            print(f"  iteration {it + 1}/{iterations}: group loss {val[:starts].min():.4g} "
+                  f"({time.perf_counter() - t_fit:.0f} s)", flush=True)
+    path = np.stack(path)                                                       # (T, rows, n)
+    pick = np.array([np.flatnonzero(unit == u)[np.argmin(best_loss[unit == u])] for u in range(U)])
+    zb = best_z[pick]                                                           # (U, n)
+    moved = np.abs(path[-5:, pick] - zb[None]).max(axis=(0, 2))
+    loss_u = best_loss[pick]
+    converged = (moved < tol) & np.isfinite(loss_u) & (iterations >= 5)
+    values = np.stack([np.asarray(tr.from_free(zb[:, i])) for i, tr in enumerate(trs)], axis=1)
+    rng = np.random.default_rng(seed)
+    ci = {}
+    for i, tr in enumerate(trs):
+        zi = zb[1:, i]
+        if len(parts) >= 2 and bootstrap > 0:
+            means = zi[rng.integers(0, len(zi), (bootstrap, len(zi)))].mean(axis=1)
+            q = np.percentile(means, [2.5, 97.5]) - means.mean()
+            lo_hi = [float(tr.from_free(zb[0, i] + d)) for d in q]
+        else:
+            lo_hi = [math.nan, math.nan]
+        ci[tr.name] = tuple(lo_hi)
+    table = pd.DataFrame({"participant": parts,
+                          **{tr.name: values[1:, i] for i, tr in enumerate(trs)},
+                          "loss": loss_u[1:], "converged": converged[1:]})
+    labels = ["group"] + list(parts)
+    R = len(prob.strides)
+    curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
+                           "stride": np.tile(np.asarray(prob.strides), U),
+                           "model": best_curve[pick].reshape(-1)})
+    info = {"method": METHOD, "interval": INTERVAL, "experiment": exp.name,
+            "experiment_spec": exp.to_dict(),
+            "strides": n_strides, "seed": seed, "participants_model": participants_model,
+            "starts": starts, "iterations": iterations, "step": step, "tol": tol,
+            "bootstrap": bootstrap, "observed_participants": len(parts),
+            "observed_rows": int(len(kept)),
+            "transforms": {tr.name: tr.kind for tr in trs},
+            "start_values": {tr.name: float(tr.from_free(z0[i])) for i, tr in enumerate(trs)},
+            "group_start_points": {tr.name: [float(tr.from_free(v)) for v in pts[:starts, i]]
+                                   for i, tr in enumerate(trs)},
+            "group_initial_losses": initial,
+            "group_start_losses": best_loss[:starts].tolist(),
+            "participant_starts": participant_starts,
+            "first_iteration_s": t_first, "wall_s": time.perf_counter() - t0}
+    return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
+                     table, float(loss_u[0]), bool(converged[0]), iterations, curves,
+                     kept, info)
+
+
+# --- Output files ----------------------------------------------------------------
+
+def record(res: FitResult) -> dict:
+    """The content of ``fit.json``: per fitted parameter the group ``value``, its
+    ``ci_low`` / ``ci_high`` and the ``participants``' values; the method, the
+    interval's method, the experiment, strides, seed, loss, iterations, versions."""
+    import sys
+
+    import jax
+    import jaxlib
+    import optax
+
+    parts = res.participants
+    return {
+        "parameters": {n: {"value": res.values[n], "ci_low": res.ci[n][0], "ci_high": res.ci[n][1],
+                           "participants": {str(p): float(v) for p, v in
+                                            zip(parts["participant"], parts[n])}}
+                       for n in res.names},
+        "method": res.info["method"], "interval": res.info["interval"],
+        "experiment": res.info["experiment"], "experiment_spec": res.info["experiment_spec"],
+        "strides": res.info["strides"],
+        "seed": res.info["seed"], "participants_model": res.info["participants_model"],
+        "loss": res.loss, "loss_unit": "mean squared difference of step length asymmetry",
+        "converged": res.converged, "iterations": res.iterations,
+        "participant_loss": {str(p): float(v) for p, v in zip(parts["participant"], parts["loss"])},
+        "participant_converged": {str(p): bool(v) for p, v in
+                                  zip(parts["participant"], parts["converged"])},
+        "settings": {k: v for k, v in res.info.items()
+                     if k not in ("method", "interval", "experiment", "experiment_spec",
+                                  "strides", "seed",
+                                  "participants_model", "wall_s")},
+        "wall_s": res.info["wall_s"], "version": __version__,
+        "versions": {"locad_jax": __version__, "jax": jax.__version__,
+                     "jaxlib": jaxlib.__version__, "optax": optax.__version__,
+                     "numpy": np.__version__, "python": sys.version.split()[0]},
+    }
+
+
+def figure(res: FitResult):
+    """Fitted against observed curves: one small panel per participant (its
+    observations and its fitted curve) and a group panel (every observation, the
+    per-stride mean, the group fit)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    parts = list(res.participants["participant"])
+    n = len(parts) + 1
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.0 * rows), squeeze=False,
+                             sharex=True, sharey=True)
+    obs, cur = res.observed, res.curves
+    label = ", ".join(f"{k}={v:.3g}" for k, v in res.values.items())
+    ax = axes[0, 0]
+    ax.plot(obs.stride, obs.step_length_asymmetry, ".", ms=1.5, color="0.6")
+    mean = obs.groupby("stride").step_length_asymmetry.mean()
+    ax.plot(mean.index, mean.values, color="k", lw=0.8, label="observed mean")
+    g = cur[cur.unit == "group"]
+    ax.plot(g.stride, g.model, color="C3", lw=1.2, label="fit")
+    ax.set_title(f"group: {label}", fontsize=7)
+    ax.legend(fontsize=6, frameon=False)
+    for j, p in enumerate(parts, start=1):
+        ax = axes[j // cols, j % cols]
+        o = obs[obs.participant == p]
+        c = cur[cur.unit.astype(str) == str(p)]
+        ax.plot(o.stride, o.step_length_asymmetry, ".", ms=1.5, color="0.5")
+        ax.plot(c.stride, c.model, color="C0", lw=1.0)
+        r = res.participants.iloc[j - 1]
+        ax.set_title(f"{p}: " + ", ".join(f"{k}={r[k]:.3g}" for k in res.names), fontsize=7)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("stride", fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("step length asymmetry", fontsize=7)
+    for ax in axes.flat:
+        ax.tick_params(labelsize=6)
+    fig.suptitle(f"locad fit {res.info['experiment']}: {', '.join(res.names)} "
+                 f"(K={res.info['participants_model']} model participants)", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def write(res: FitResult, out: str, extra: dict | None = None) -> list:
+    """Write ``fit.json``, ``fits.csv`` and ``fit.png`` into ``out`` atomically;
+    returns their paths."""
+    import matplotlib.pyplot as plt
+
+    paths = [os.path.join(out, f) for f in ("fit.json", "fits.csv", "fit.png")]
+    writing.write_json({**(extra or {}), **record(res)}, paths[0])
+    writing.write_csv(res.participants, paths[1])
+    fig = figure(res)
+    try:
+        writing.save_figure(fig, paths[2])
+    finally:
+        plt.close(fig)
+    return paths

@@ -1,0 +1,172 @@
+"""Population runs of an experiment, in chunks of strides, with progress.
+
+The library behind ``locad run`` (and sweeps and reports): builds the
+population's parameters and schedules from the experiment, runs the scan in
+chunks (one compiled program; a chunk continues from the last one's carry)
+and returns the per-stride records as numpy arrays. A participant's numbers
+are bitwise the same whatever the population size or chunking.
+"""
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model import constants as C
+from ..model.config import Config
+from ..model.params import Params, broadcast, flat_params
+from ..model.schedule import BeltSchedule
+from ..population.inputs import check_run
+from ..population.simulation import init_population_carry, simulate_population
+from ..population.streams import participant_keys
+from .blocks import block_index
+from .experiments import Experiment
+from .table import TABLE_RECORDS, population_table
+
+
+class PopulationRun(NamedTuple):
+    """Result of :func:`run`: records (P, N, ...), stride indices (N,), params, timing."""
+
+    records: dict
+    strides: np.ndarray
+    params: Params
+    fallen: np.ndarray
+    fall_stride: np.ndarray
+    wall_s: float
+    varied: tuple = ()
+
+    def table(self, protocol=None):
+        """The per-stride table (:func:`locad_jax.table.population_table`) of this run,
+        with a column per parameter drawn per participant (``varied``, named after
+        the parameter, dotted names kept: ``learning_rate``, ``exo_periodic.phase``)."""
+        df = population_table(self.records, self.strides, protocol,
+                              C.LEG_LENGTH if protocol is None else protocol.leg_length)
+        return add_varied_columns(df, self.params, self.varied)
+
+
+def add_varied_columns(df, params: Params, names, rows=None):
+    """``df`` with a column per name: row r's value of that parameter (``params``'s
+    leaf, (R,) or scalar), inserted after ``participant``. ``rows`` maps the table's
+    ``participant`` to the row of ``params`` (default: the participant index)."""
+    flat = flat_params(params)
+    idx = df["participant"].to_numpy() if rows is None else rows
+    at = list(df.columns).index("participant") + 1
+    for name in reversed(sorted(names)):
+        v = np.asarray(flat[name], np.float64)
+        vals = np.full(len(df), float(v)) if v.ndim == 0 else v[idx]
+        if name in df.columns:
+            df = df.drop(columns=[name])
+        df.insert(at, name, vals)
+    return df
+
+
+def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
+    """Strides per chunk: the largest divisor of ``n`` up to ``target`` that is a
+    multiple of ``multiple`` (so every chunk has one shape); ``n`` if none is
+    large enough."""
+    ok = [d for d in range(multiple, min(n, target) + 1, multiple) if n % d == 0]
+    return ok[-1] if ok and ok[-1] >= min(n, 50) else n
+
+
+def device_groups(blocks: list) -> list:
+    """Blocks run together, one per local device: with D devices, D consecutive
+    blocks' rows form one call (padded with copies of the first block), sharded so
+    that each device holds one block of :data:`BLOCK_ROWS` rows, the shape every
+    block has on one device (:func:`locad_jax.simulation.row_sharding`). One
+    device: the blocks themselves."""
+    d = jax.local_device_count()
+    if d < 2:
+        return blocks
+    blocks = blocks + [blocks[0]] * (-len(blocks) % d)
+    return [np.concatenate(blocks[i:i + d]) for i in range(0, len(blocks), d)]
+
+
+def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
+                   record=TABLE_RECORDS, record_every: int = 1,
+                   progress: bool = False, config: dict | None = None) -> PopulationRun:
+    """Simulate a population (one row per key) in blocks of rows and chunks of strides.
+
+    Every block has :data:`~locad_jax.workflows.blocks.BLOCK_ROWS` rows (the
+    last padded with copies of a real row, dropped afterwards) and every
+    parameter is given per row, so all populations run through one compiled
+    program and a row's numbers are bitwise the same whatever the population
+    size or the rows around it. The configuration is resolved once, for every
+    chunk.
+
+    Args:
+      keys: (P,) participant keys.
+      params: parameters, leaves scalar or (P,).
+      schedule: one schedule or a batched (P, K) one.
+      n_strides: strides to simulate.
+      record, record_every: what to keep (see :class:`Config`).
+      progress: show a progress bar (participant-strides; "compiling" until
+        the first block returns).
+      config: further static :class:`Config` changes (an experiment's
+        ``config``: the components it selects, switches).
+    """
+    from tqdm import tqdm
+
+    n_rows = keys.shape[0]
+    chunk = chunk_size(n_strides, record_every)
+    static = Config(n_strides=chunk, record=record, record_every=min(record_every, chunk),
+                    **dict(config or {}))
+    params, schedule, cfg, _ = check_run(params, schedule, static, n_rows)
+    per_row = broadcast(params, n_rows)
+    batched = np.ndim(schedule.t) == 2
+    blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
+               BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
+              for ix in device_groups(block_index(n_rows))]
+    carries = [init_population_carry(s, cfg, len(k), params=p) for k, p, s in blocks]
+    recs, strides = [[] for _ in blocks], []
+    t0 = time.perf_counter()
+    with tqdm(total=n_rows * n_strides, unit=" participant-strides", unit_scale=True,
+              desc="compiling", disable=not progress, leave=False) as bar:
+        done = 0
+        while done < n_strides:
+            step = min(chunk, n_strides - done)
+            if step != cfg.n_strides:
+                cfg = cfg.replace(n_strides=step, record_every=min(record_every, step))
+            for b, (k, p, s) in enumerate(blocks):
+                res = simulate_population(k, p, s, cfg, carry=carries[b])
+                carries[b] = res.carry
+                recs[b].append(jax.device_get(res.records))
+                if b == 0:
+                    strides.append(np.asarray(res.stride[0]))
+                    bar.set_description("simulating")
+                size = len(k)
+                bar.update(max(0, min(size, n_rows - b * size)) * step)
+            done += step
+    records = {k: np.concatenate([np.concatenate([r[k] for r in rb], axis=1)
+                                  for rb in recs])[:n_rows] for k in recs[0][0]}
+    fallen = np.concatenate([np.asarray(c.fallen) for c in carries])[:n_rows]
+    fall_stride = np.concatenate([np.asarray(c.fall_stride) for c in carries])[:n_rows]
+    return PopulationRun(records, np.concatenate(strides), params, fallen, fall_stride,
+                         time.perf_counter() - t0)
+
+
+def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None = None,
+        overrides: dict | None = None, progress: bool = False, first: int = 0,
+        record=TABLE_RECORDS) -> PopulationRun:
+    """Simulate participants ``first .. first + participants - 1`` of ``exp``.
+
+    Participant j's numbers depend only on ``seed`` and j, bitwise, not on the
+    population size or chunking.
+
+    Args:
+      exp: the experiment.
+      participants: population size.
+      seed: seed of the participants' keys.
+      n_strides: strides (default: the experiment's).
+      overrides: parameter changes (``Params`` names); validated.
+      progress: show a progress bar.
+      first: index of the first participant.
+      record: records to keep (the experiment's own ``records`` are added).
+    """
+    keys = participant_keys(seed, participants, start=first)
+    params, schedule = exp.population(keys, **(overrides or {}))
+    record = tuple(record) + tuple(r for r in exp.records if r not in record)
+    res = run_population(keys, params, schedule, n_strides or exp.n_strides, record,
+                         progress=progress, config=exp.config)
+    return res._replace(varied=exp.varied_names)

@@ -21,7 +21,7 @@ is the default)::
     exploration = "lognormal:0.2"
 
 Each experiment a claim needs runs as one sweep over the grid
-(:func:`locad_jax.sweep.run_sweep`: chunks of rows, ``DIR/sweeps/<experiment>/``,
+(:func:`locad_jax.workflows.sweep.run_sweep`: chunks of rows, ``DIR/sweeps/<experiment>/``,
 resumed when interrupted); the spec of each is written next to it
 (``DIR/sweeps/<experiment>.toml``). A claim's groups at a point are the
 point's rows of its experiments' sweeps, with the same participant keys at
@@ -241,7 +241,7 @@ def run_claims(grid_path, out: str, participants: int | None = None,
       strides: cap on every experiment's strides (default: the spec's, else the
         experiments' own). Claims whose phases are not reached are
         "insufficient data".
-      chunk_rows, sweep_options: passed to :func:`locad_jax.sweep.run_sweep`.
+      chunk_rows, sweep_options: passed to :func:`locad_jax.workflows.sweep.run_sweep`.
       done_only: simulate nothing; evaluate only the claims whose experiments'
         sweeps in ``out`` are complete (an atlas still running or interrupted).
 

@@ -4,7 +4,7 @@ Along a classic split-belt adaptation, at every ``every``-th stride, the
 learner's exploration-based estimate (record ``grad``: eq. 7 from its
 least-squares internal model over the last 30 strides) is compared with the
 exact gradient of the same quantity, the steady-state cost of the
-controller at the current belt speeds (:func:`locad_jax.gait.true_gradient`:
+controller at the current belt speeds (:func:`locad_jax.population.gait.true_gradient`:
 autodiff through the stride at the periodic gait, implicit function
 theorem), and with the exact one-stride gradient (state held at the gait).
 Three sensory-noise levels (``Params.energy_noise_mult``) are simulated in

@@ -269,10 +269,10 @@ def run_report(out: str, participants: int = 16, seed: int = 0, progress: bool =
     names = list(dict.fromkeys([r.a.experiment for r in rows] + [r.b.experiment for r in rows]))
     t0 = time.perf_counter()
     if vary:
-        from locad_jax.workflows.experiments import _validate_vary
+        from locad_jax.workflows.experiments import validate_vary
 
         for name in names:
-            _validate_vary(ex.get(name).with_vary(vary))
+            validate_vary(ex.get(name).with_vary(vary))
     tables = simulate_groups(names, participants, seed, progress, os.path.join(out, "groups"),
                              n_strides, vary)
     wall = time.perf_counter() - t0

@@ -17,13 +17,12 @@ Importing the package enables float64 (``jax_enable_x64``) for the whole
 process: the model is float64 by design (the golden tests' tolerances). Set
 ``LOCAD_JAX_NO_X64=1`` before the import to leave JAX's setting alone: the
 model then computes at the process's precision (float32 unless the process
-enables x64 itself; README "float32").
+enables x64 itself; docs/PERFORMANCE.md, "float32").
 
 Before JAX starts its CPU backend, importing the package also turns off XLA's
 concurrency-optimised thunk scheduler (``XLA_FLAGS``): on a CPU it spreads
 the model's many small kernels over threads, and the hand-offs cost more than
-they gain (one participant's protocol 0.11 -> 0.08 s, 1,024 participants 5%
-faster; README "Benchmark"). Only for the JAX versions it was measured on, where
+they gain (docs/PERFORMANCE.md). Only for the JAX versions it was measured on, where
 the flag exists (an unknown flag aborts XLA), and never when ``XLA_FLAGS``
 already names it; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves ``XLA_FLAGS`` alone.
 """
@@ -77,7 +76,7 @@ def _set_cpu_scheduler_flag() -> None:
 
 _set_cpu_scheduler_flag()
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 #: Public name -> module defining it (None: the module itself, imported as the name).
 _PUBLIC = {
@@ -86,6 +85,7 @@ _PUBLIC = {
     "params": "model.params", "schedule": "model.schedule",
     "components": "model.components", "devices": "model.components.devices",
     "Component": "model.component", "Record": "model.component", "Column": "model.component",
+    "Spec": "model.spec", "forces": "model.forces",
     "register": "model.registry", "registry": "model.registry",
     "Config": "model.config", "resolve": "model.config",
     "Controls": "model.controller",
@@ -117,7 +117,7 @@ _PUBLIC = {
     "measures": "workflows.measures",
 }
 _MODULES = {"constants", "noise", "relax", "params", "schedule", "components", "devices",
-            "registry", "gait", "measures"}
+            "forces", "registry", "gait", "measures"}
 
 __all__ = sorted(_PUBLIC)
 

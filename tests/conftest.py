@@ -31,7 +31,7 @@ def _release_compiled_programs():
     """Drop JAX's compiled programs after each test module.
 
     One process compiles a few thousand programs over the whole suite; kept, their
-    code mappings and memory grow without bound (11,000 memory maps and 9.5 GB after
+    code mappings and memory grow without bound (thousands of memory maps and GBs after
     two modules) until XLA's compiler segfaults near the end of the run. Modules that
     share a population share it through session fixtures, which hold arrays, not
     programs, so nothing is recomputed.

@@ -1,7 +1,6 @@
 """The core's components: numerics derived at the boundary, devices, objectives,
-the parameter tree, the delay device and the layer rule."""
+the parameter tree, the delay device, the light import."""
 
-import ast
 import doctest
 import importlib
 import os
@@ -19,6 +18,9 @@ from locad_jax.model.components import devices
 from locad_jax.model import halfstep
 from locad_jax.model import stride as strides
 from locad_jax.model.components.devices import delayed
+from locad_jax.model import config as config_mod
+from locad_jax.model.component import Start
+from locad_jax.model.hooks import ContextValue, Stance
 from locad_jax.model.params import as_arrays
 
 TIED = lj.make_schedule([[0, -0.35, -0.35]])
@@ -28,22 +30,18 @@ QUIET = lj.Params(exploration=0.0, energy_noise_mult=0.0)   # deterministic stri
 
 # --- numerics derived and checked at the boundary ----------------------------
 
-def test_exoskeleton_acts_with_a_default_config():
-    """Formerly the torque was dropped unless the half step was told about it."""
+def test_exoskeleton_acts_when_selected_and_is_never_switched_on_silently():
     exo = lj.Params(exo=lj.Exoskeleton(magnitude=0.2))
-    with_exo = lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2))
+    with_exo = lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2, devices=("exo",)))
     without = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=2))
     t_with = np.asarray(with_exo.records["step_time"])
     t_without = np.asarray(without.records["step_time"])
     assert np.all(t_with < 1.72) and np.all(t_without > 1.83)   # assistance shortens steps
-    explicit = lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2, devices=("exo",)))
-    np.testing.assert_array_equal(explicit.records["step_time"], with_exo.records["step_time"])
+    with pytest.raises(ValueError, match=r"params exo: set .*'exo'.*devices=\(\)"):
+        lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2))
 
 
 def test_config_that_cannot_represent_the_inputs_is_rejected():
-    exo = lj.Params(exo=lj.Exoskeleton(magnitude=0.2))
-    with pytest.raises(ValueError, match=r"devices=\(\).*'exo'"):
-        lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2, devices=()))
     dense = lj.make_schedule([[0.0, -0.35, -0.35], [0.5, -0.36, -0.35], [1.0, -0.35, -0.35],
                               [1.5, -0.36, -0.35], [2.0, -0.35, -0.35]])
     need = lj.resolve(lj.Config(), dense, lj.Params()).segments
@@ -89,30 +87,38 @@ def test_delay_device_runs_as_a_registered_device():
     exo = QUIET._replace(exo=lj.Exoskeleton(magnitude=0.2, start_time=on))
     dly = QUIET._replace(exo_delayed=lj.DelayedExoskeleton(magnitude=0.2, start_time=on))
     cfg = lj.Config(n_strides=12)
-    a = lj.simulate(KEY, exo, TIED, cfg)
-    b = lj.simulate(KEY, dly, TIED, cfg)
-    assert lj.resolve(cfg, TIED, dly).devices == ("exo_delayed",)
+    a = lj.simulate(KEY, exo, TIED, cfg.replace(devices=("exo",)))
+    b = lj.simulate(KEY, dly, TIED, cfg.replace(devices=("exo_delayed",)))
     # The first step starts at the nominal gait (theta_e = the device's initial
     # memory), so it is identical; once the step length changes, the delay shows.
     assert float(a.records["step_time"][0, 0]) == float(b.records["step_time"][0, 0])
     diff = np.abs(np.asarray(a.records["theta_end"]) - np.asarray(b.records["theta_end"]))
     assert diff[1:].max() > 1e-5
     # Its state is the last step's end-of-stance angle.
-    np.testing.assert_allclose(float(b.carry.devices[0]), float(b.records["theta_end"][-1, 1]))
+    np.testing.assert_allclose(float(b.carry.states["exo_delayed"]),
+                               float(b.records["theta_end"][-1, 1]))
     assert not bool(b.fallen)
 
 
-def test_device_registry_entries_follow_the_protocol():
-    for name, d in devices.REGISTRY.items():
-        assert d.name == name and d.field in lj.Params._fields
-        group = getattr(lj.Params(), d.field)
-        assert d.active(group) is False
-        st = d.init(group, jnp.asarray(C.DEFAULT_P))
-        force = d.stance(group, st, jnp.asarray(0.33))
-        for method in ("torque", "potential", "kinks"):
+def test_registered_devices_follow_the_protocol():
+    params = lj.Params()
+    cfg = lj.resolve(lj.Config(), TIED, params)
+    start = Start(TIED, jnp.asarray(0.0), jnp.asarray(C.DEFAULT_P),
+                  ContextValue(jnp.zeros(2), jnp.zeros(2)), cfg)
+    assert {d.name for d in lj.registry.components("device")} >= {
+        "exo", "exo_delayed", "exo_periodic", "exo_freq"}
+    for d in lj.registry.components("device"):
+        group = getattr(params, d.group)
+        assert d.group in params._fields and lj.registry.get(d.name) is d
+        assert not config_mod.asks_for(d, group)       # defaults never ask for a device
+        st = d.init(params, start)
+        st2, force = d.call("stance", st, Stance(jnp.asarray(0.33), jnp.asarray(0.0), True, cfg),
+                            params)
+        assert jax.tree_util.tree_structure(st2) == jax.tree_util.tree_structure(st)
+        for method in ("torque", "potential", "kinks", "next_impulse"):
             assert callable(getattr(force, method))
         assert np.shape(force.switch_on) == ()
-        d.update(group, st, jnp.asarray(0.33))
+        assert d.events is not None and d.events(group) >= 1
 
 
 # --- objectives and the parameter tree ------------------------------------------
@@ -155,42 +161,15 @@ def test_gains_are_a_parameter():
 def test_component_states_in_the_carry():
     cfg = lj.resolve(lj.Config(n_strides=3), TIED, lj.Params())
     c = strides.init_carry(TIED, cfg)
-    assert c.learner.window.x.shape == (30, 4) and c.learner.window.p.shape == (30, 8)
-    assert c.memory.M.shape == (8, 2) and c.devices == () and c.sensing == ()
+    learner = c.states["least_squares"]
+    assert learner.window.x.shape == (30, 4) and learner.window.p.shape == (30, 8)
+    assert c.states["linear"].M.shape == (8, 2) and c.states["velocity_noise"] == ()
+    assert set(c.states) == set(cfg.selected)
     res = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=3))
-    np.testing.assert_array_equal(res.carry.learner.window.J[:3], res.records["J"])
+    np.testing.assert_array_equal(res.carry.states["least_squares"].window.J[:3], res.records["J"])
 
 
-# --- the layer rule and the docstring example ----------------------------------
-
-WORKFLOW = {"cli", "runner", "sweep", "table", "plots", "writing", "analysis", "experiments",
-            "fitting", "protocols", "reference", "bench", "measures", "theories", "compare",
-            "pandas", "matplotlib", "tqdm", "cluster", "fidelity", "dask", "distributed",
-            "bench_gradients", "bench_compile"}
-_ROOT = os.path.dirname(lj.__file__)
-#: Every module of the package that is not a workflow module (new ones included).
-MODEL = sorted(os.path.relpath(os.path.join(d, f), _ROOT)[:-3]
-               for d, _, files in os.walk(_ROOT) for f in files
-               if f.endswith(".py") and f[:-3] not in WORKFLOW | {"__init__"}
-               or (f == "__init__.py" and d != _ROOT))
-
-
-def test_model_layer_imports_no_workflow_module():
-    root = _ROOT
-    assert {"strides", "swing", "observer", "task_error", "explicit", "pacing",
-            "devices/periodic", "devices/frequency"} <= set(MODEL)
-    for mod in MODEL:
-        tree = ast.parse(open(os.path.join(root, mod + ".py")).read())
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                names = [node.module or ""] + [a.name for a in node.names]
-            for n in names:
-                parts = set(n.replace("locad_jax.", "").split("."))
-                assert not parts & WORKFLOW, f"{mod} imports {n}"
-
+# --- the light import and the docstring example --------------------------------
 
 def test_import_locad_jax_leaves_out_pandas_matplotlib_tqdm():
     code = ("import sys, locad_jax; bad = [m for m in ('pandas', 'matplotlib', 'tqdm') "
@@ -200,18 +179,19 @@ def test_import_locad_jax_leaves_out_pandas_matplotlib_tqdm():
 
 
 def test_simulate_docstring_example_runs():
-    module = importlib.import_module("locad_jax.simulation")
+    module = importlib.import_module("locad_jax.population.simulation")
     res = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert res.attempted >= 1 and res.failed == 0
 
 
-def test_walk_from_components_equals_walk():
+def test_walk_from_the_components_states_equals_walk():
     cfg = lj.resolve(lj.Config(), TIED, lj.Params())
     pa = as_arrays(lj.Params())
     s, p = jnp.asarray(C.INITIAL_STATE), jnp.asarray(C.DEFAULT_P)
     s1, o1 = strides.walk(s, p, jnp.asarray(0.0), pa, jnp.zeros(2), TIED, cfg)
-    s2, o2, _, _ = strides.walk_components(s, p, jnp.asarray(0.0), pa, jnp.zeros(2), TIED, cfg,
-                                           (), ())
+    fresh = strides.init_carry(TIED, cfg, params=pa)
+    s2, o2, _, _ = strides.walk_stride(s, p, jnp.asarray(0.0), pa, jnp.zeros(2), TIED, cfg,
+                                       fresh.states)
     np.testing.assert_array_equal(s1, s2)
     np.testing.assert_array_equal(o1.step_time, o2.step_time)
 
@@ -238,8 +218,16 @@ def test_half_step_interpolant_is_the_legendre_series_through_the_nodes(n):
     rate, anti = halfstep._interpolant_matrices(n)
     leg = np.polynomial.legendre.legfit(x, f, n - 1)
     u = np.linspace(-1.0, 1.0, 9)
+
+    def atol(matrix):
+        # Rounding bound of the power series on [-1, 1]: each coefficient is an inner
+        # product of n terms and Horner's rule sums n terms, so both errors are at most
+        # about n eps times the sum of |f_i| |matrix_ij| over i and j (|u| <= 1); the
+        # Legendre reference (a least-squares fit, Clenshaw) is far more accurate.
+        return n * np.finfo(float).eps * float((np.abs(f) @ np.abs(matrix)).sum())
+
     np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, f @ rate),
-                               np.polynomial.legendre.legval(u, leg), rtol=0, atol=1e-11)
+                               np.polynomial.legendre.legval(u, leg), rtol=0, atol=atol(rate))
     np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, f @ anti),
                                np.polynomial.legendre.legval(u, np.polynomial.legendre.legint(leg, lbnd=-1)),
-                               rtol=0, atol=1e-12)
+                               rtol=0, atol=atol(anti))

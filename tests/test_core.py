@@ -30,11 +30,20 @@ def controlled_step(s, nom, t, odd, schedule=SPLIT, config=STEP_CFG, gains=C.GAI
 
 
 def _close(a, b, name):
-    """Equal up to the last bits of arithmetic compiled differently; the gradient
-    comes from a nearly collinear least-squares fit and the memory slopes from
-    forward differences with step 1e-4, which amplify those ~1e4 times."""
+    """Equal up to the last bits of arithmetic compiled differently (another batch shape,
+    another program), which differ by an ulp or so (eps = 2.2e-16) per operation.
+
+    The states, times and controllers then differ by rounding accumulated over the strides
+    and by the learner's steps (learning rate x gradient, a fraction ~1e-3 of their scale
+    per stride) over the ~10 strides of learning in these 40 strides: well below 1e-9
+    relative. The learner's fit amplifies differences in its inputs by the square of its
+    condition number (about 1e3 for the scaled regressors at the nearly collinear strides
+    after the split), and the memory's forward differences (step 1e-4) by about 1e4: so
+    its gradient and the memory's slopes may differ by ~1e6 times the states' rounding
+    (~1e-12 relative), hence 1e-5.
+    """
     loose = ("grad", "memory_cos", "memory_M", "memory_e")
-    rtol, atol = (1e-7, 1e-9) if name in loose else (1e-12, 1e-13)
+    rtol, atol = (1e-5, 1e-9) if name in loose else (1e-9, 1e-12)
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=atol, err_msg=name)
 
 

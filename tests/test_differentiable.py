@@ -1,4 +1,4 @@
-"""Relaxations of the hard switches (locad_jax.relax) and the derivative API (locad_jax.differentiable)."""
+"""Relaxations of the hard switches (locad_jax.numerics.relax) and the derivative API (locad_jax.population.differentiable)."""
 
 import functools
 import math
@@ -11,6 +11,7 @@ import pytest
 
 import locad_jax as lj
 from locad_jax.population import differentiable as D
+from locad_jax.population import loop
 from locad_jax.model import halfstep
 from locad_jax.model.components import learner
 from locad_jax.model.components import memory
@@ -204,8 +205,13 @@ def test_flattening_and_auto_mode():
     np.testing.assert_array_equal(back["gains"], lj.Params().gains)
     assert back["body.foot_mass"].shape == (2,) and back["learning_rate"].shape == ()
     assert _gf().mode == "forward" and _gf().config.devices == ()
-    # A device group being differentiated is in the computation even at magnitude 0.
-    assert _gf(names=["exo.magnitude"]).config.devices != ()
+    # A device group is differentiated where the device is selected, even at magnitude 0;
+    # never switched on by being named.
+    with pytest.raises(ValueError, match="names: 'exo.magnitude' belongs to component 'exo'"):
+        _gf(names=["exo.magnitude"])
+    selected = _gf(names=["exo.magnitude"], config=lj.Config(n_strides=20, record=("J",),
+                                                               devices=("exo",)))
+    assert selected.config.devices == ("exo",)
 
 
 class _ToyCarry(NamedTuple):
@@ -221,7 +227,7 @@ def _toy_stride(c, z, params, schedule, p_default, config):
     return c._replace(i=c.i + 1, x=x), {"x": x, "i": c.i}
 
 
-@pytest.mark.parametrize("n, block, every", [(30, 8, 1), (31, 4, 3)])
+@pytest.mark.parametrize("n, block, every", [(30, 8, 1), (31, 6, 3)])
 def test_checkpointed_blocks_equal_plain_scan_in_reverse_mode(n, block, every):
     """The block scan (checkpointed bodies, a remainder block) = a plain scan, value and jax.grad."""
     cfg = lj.Config(n_strides=n, record_every=every)
@@ -230,7 +236,7 @@ def test_checkpointed_blocks_equal_plain_scan_in_reverse_mode(n, block, every):
                    jnp.asarray(-1, jnp.int32))
 
     def blocks(a):
-        r = D._run_blocks(None, a, None, None, c0, noise, cfg, block, step=_toy_stride)
+        r = loop.run(None, a, None, None, c0, noise, cfg, checkpoint=block, step=_toy_stride)
         return jnp.sum(r.records["x"] ** 2) + jnp.sum(r.carry.x), r
 
     def plain(a):
@@ -268,9 +274,9 @@ def exact_run(schedule):
 @pytest.mark.slow
 def test_forward_mode_is_the_derivative_of_a_rough_relaxed_objective(schedule):
     """Forward mode on the relaxed model is the derivative: central differences converge to
-    it as the step shrinks (measured 03:57 UTC, 40 strides: FD -1.7e5 at h = 1e-6 x, -6.04e5
-    at 1e-7 x, autodiff -6.20e5), but over steps of 1e-3 x the objective's slope is about 500:
-    the relaxed landscape is rough on a scale of 1e-7 relative (DIFFERENTIABLE.md)."""
+    it as the step shrinks, but over larger steps the objective's slope is orders of
+    magnitude smaller: the relaxed landscape is rough on a scale of 1e-7 relative
+    (the numbers: docs/DIFFERENTIABLE.md)."""
     cfg = lj.Config(n_strides=40, record=("J", "p_good"), relax=T_GRAD)
     obj = lambda r: r.records["J"][:, -5:].mean(axis=1) + 1e3 * r.records["p_good"][:, -1, 0]  # noqa: E731
     gf = D.gradient_function(obj, ["exploration"], schedule=schedule, config=cfg, seed=3,
@@ -319,9 +325,9 @@ def test_reverse_mode_equals_forward_mode(schedule):
 
 @pytest.mark.slow
 def test_relaxed_run_converges_to_exact(schedule, exact_run):
-    """At a small enough temperature the whole run is the exact one. Not uniformly: at 1e-6 the
-    60-stride run still differs by 5.1e-4 (memory_M, from stride 13: a memory-formation decision
-    whose margin is below the relaxation's width); at 1e-9 by 1.4e-17 (measured 03:55 UTC)."""
+    """At a small enough temperature the whole run is the exact one. Not uniformly: at 1e-6 a
+    memory-formation decision whose margin is below the relaxation's width still changes the
+    60-stride run; at 1e-9 no decision is that close (docs/DIFFERENTIABLE.md)."""
     soft = lj.simulate_population(lj.participant_keys(5, P), lj.Params(), schedule,
                                   RUN_CFG.replace(relax=1e-9))
     gap = max(float(np.max(np.abs(np.asarray(soft.records[k]) - np.asarray(exact_run.records[k]))))

@@ -40,8 +40,10 @@ def test_new_parameters_are_validated(change, field):
 
 
 def test_pacing_config_is_validated():
-    with pytest.raises(ValueError, match=r"config pacing='drum'.*'none', 'metronome'"):
+    with pytest.raises(ValueError, match=r"config pacing=\('drum',\).*unknown component 'drum' "
+                                         r"in slot 'pacing'; known: metronome"):
         lj.Config(pacing="drum")
+    assert lj.Config(pacing="metronome").pacing == ("metronome",)
 
 
 # --- defaults keep the release's walker ---------------------------------------------------
@@ -54,8 +56,9 @@ def test_absent_device_and_silent_metronome_leave_the_walker_bitwise():
     odd = lj.replace_params(lj.Params(), **{"exo_freq.target_frequency": 0.7,
                                             "exo_freq.delay": 2.0, "metronome.depth": 0.3,
                                             "metronome.center_frequency": 0.7})
-    assert lj.resolve(cfg, TIED, odd).devices == ()
-    silent = lj.simulate(KEY, odd, TIED, cfg.replace(pacing="metronome"))
+    paced = cfg.replace(pacing=("metronome",))
+    assert lj.resolve(paced, TIED, odd).devices == ()
+    silent = lj.simulate(KEY, odd, TIED, paced)
     for k in ("J", "p_good", "theta_end", "step_time", "state"):
         np.testing.assert_array_equal(np.asarray(silent.records[k]), np.asarray(ref.records[k]))
 

@@ -8,7 +8,7 @@ import pytest
 from locad_jax.model import constants as C
 from locad_jax.workflows import experiments as ex
 from locad_jax.workflows import runner
-from locad_jax.population.simulation import participant_keys
+from locad_jax import participant_keys
 
 BASE = ex.get("exo-positive")
 

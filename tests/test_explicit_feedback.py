@@ -17,11 +17,13 @@ KEY = jax.random.key(3)
 TIED, FAST, SLOW = pr.TIED, pr.FAST, pr.SLOW
 #: Tied belts for 10 s, a 10 s ramp to the classic split, feedback on for 10 s, then off.
 PROTO = pr.Protocol([pr.Phase(10, TIED, TIED, "baseline"),
-                     pr.Phase(10, FAST, SLOW, explicit.LABEL),
+                     pr.Phase(10, FAST, SLOW, ex.EXPLICIT_LABEL),
                      pr.Phase(20, FAST, SLOW, "after", ramp_s=0.0)])
 SCHEDULE = PROTO.schedule()
 N = 46
-EXP = ex.Experiment("t", "", "test", "", PROTO, N, {"explicit.gain": 0.3})
+EXP = ex.Experiment("t", "", "test", "", PROTO, N, {"explicit.gain": 0.3},
+                    config={"commands": ("explicit",)})
+WITH = lj.Config(n_strides=N, commands=("explicit",))
 
 
 def _sim(params, config=lj.Config(n_strides=N)):
@@ -35,7 +37,7 @@ def plain():
 
 @pytest.fixture(scope="module")
 def with_feedback():
-    return _sim(EXP.params())
+    return _sim(EXP.params(), WITH)
 
 
 def _gain(g):
@@ -43,10 +45,9 @@ def _gain(g):
 
 
 def test_absent_module_is_bitwise_the_release(plain):
-    cfg = lj.resolve(lj.Config(n_strides=N), SCHEDULE, lj.Params())
-    assert cfg.explicit_feedback is False
-    # Forced into the computation with gain 0, the module changes no bit either.
-    forced = _sim(lj.Params(), lj.Config(n_strides=N, explicit_feedback=True))
+    assert lj.Config().commands == ()
+    # Selected with gain 0, the module changes no bit either.
+    forced = _sim(lj.Params(), WITH)
     for k, v in plain.records.items():
         if k not in ("explicit_on", "explicit_correction"):
             np.testing.assert_array_equal(np.asarray(forced.records[k]), np.asarray(v), err_msg=k)
@@ -56,7 +57,7 @@ def test_absent_module_is_bitwise_the_release(plain):
 def test_phase_labels_are_the_strides_the_module_acts_on(with_feedback):
     on = np.asarray(with_feedback.records["explicit_on"]) == 1.0
     labels = pr.phase_labels(PROTO, np.asarray(with_feedback.records["t_start"]))
-    np.testing.assert_array_equal(on, labels == explicit.LABEL)
+    np.testing.assert_array_equal(on, labels == ex.EXPLICIT_LABEL)
     assert 5 <= on.sum() <= 15 and not on[-10:].any()
 
 
@@ -97,27 +98,27 @@ def test_correction_reduces_the_walked_asymmetry():
 def test_bad_gain_and_config_are_rejected():
     with pytest.raises(ValueError, match=r"'explicit.gain'=-0.1 is out of .* \[0.0, 1.0\]"):
         lj.params.validate_params(_gain(-0.1))
-    with pytest.raises(ValueError, match="explicit_feedback=False.*explicit.gain"):
-        lj.resolve(lj.Config(explicit_feedback=False), SCHEDULE, _gain(0.2))
-    with pytest.raises(ValueError, match="explicit_feedback"):
-        lj.Config(explicit_feedback="yes")
+    with pytest.raises(ValueError, match="params explicit: set .* component 'explicit'.*commands"):
+        lj.resolve(lj.Config(), SCHEDULE, _gain(0.2))
+    with pytest.raises(ValueError, match="commands=.*unknown component 'yes'"):
+        lj.Config(commands=("yes",))
 
 
 def test_window_derives_from_the_protocol_phases():
     for name in ("explicit-feedback-1", "explicit-feedback-2"):
         e = ex.get(name)
         p = e.params()
-        a, b = e.protocol.span(explicit.LABEL)
+        a, b = e.protocol.span(ex.EXPLICIT_LABEL)
         assert (p.explicit.t_on, p.explicit.t_off) == (a, b) and p.explicit.gain > 0
     assert ex.get("explicit-feedback-0").params().explicit == explicit.ExplicitFeedback()
-    bad = pr.Protocol([pr.Phase(10, -0.35, -0.35, explicit.LABEL),
-                       pr.Phase(10, -0.35, -0.35, "x"), pr.Phase(10, -0.35, -0.35, explicit.LABEL)])
+    bad = pr.Protocol([pr.Phase(10, -0.35, -0.35, ex.EXPLICIT_LABEL),
+                       pr.Phase(10, -0.35, -0.35, "x"), pr.Phase(10, -0.35, -0.35, ex.EXPLICIT_LABEL)])
     with pytest.raises(ValueError, match="consecutive"):
-        bad.span(explicit.LABEL)
-    ramped = pr.Protocol([pr.Phase(10, -0.35, -0.35, explicit.LABEL),
-                          pr.Phase(10, -0.5, -0.25, explicit.LABEL)])
+        bad.span(ex.EXPLICIT_LABEL)
+    ramped = pr.Protocol([pr.Phase(10, -0.35, -0.35, ex.EXPLICIT_LABEL),
+                          pr.Phase(10, -0.5, -0.25, ex.EXPLICIT_LABEL)])
     with pytest.raises(ValueError, match="ramp_s=0"):
-        ramped.span(explicit.LABEL)
+        ramped.span(ex.EXPLICIT_LABEL)
 
 
 # --- the paper's claims (Fig. 10c-d), 16 participants per protocol ----------------
@@ -152,9 +153,9 @@ def populations(tmp_path_factory):
 def test_table_labels_the_feedback_strides(populations, name):
     df = populations[name]
     on = df.explicit_correction != 0
-    np.testing.assert_array_equal(on.to_numpy(), (df.phase == explicit.LABEL).to_numpy())
+    np.testing.assert_array_equal(on.to_numpy(), (df.phase == ex.EXPLICIT_LABEL).to_numpy())
     a, b = ef.window_s(ex.get(name).protocol)
-    t = df[df.phase == explicit.LABEL].time_s
+    t = df[df.phase == ex.EXPLICIT_LABEL].time_s
     assert t.min() >= a and t.max() < b and on.groupby(df.participant).sum().min() > 100
 
 

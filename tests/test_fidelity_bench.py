@@ -6,7 +6,7 @@ import os
 import jax
 
 from locad_jax.tools import bench
-from locad_jax.tools import fidelity
+from locad_jax.tools import fidelity, tolerances
 
 HERE = os.path.dirname(__file__)
 
@@ -18,12 +18,14 @@ def _module(name):
     return mod
 
 
-def test_fidelity_tolerances_are_the_golden_tests():
-    assert fidelity.ONESTEP_TOL == _module("test_golden_onestep").TOL
-    learning = _module("test_golden_learning")
-    assert fidelity.learning_tol() == learning.TOL
-    assert set(fidelity.EXO_DRIFT_TOL) == learning.EXO_DRIFT
-    assert "drift <= 3.5e-6" in open(learning.__file__).read()
+def test_fidelity_and_the_golden_tests_read_one_table_of_tolerances():
+    assert _module("test_golden_onestep").tolerances is tolerances
+    assert _module("test_golden_learning").tolerances is tolerances
+    assert "tolerances." in open(fidelity.__file__).read()
+    exo = tolerances.learning("exo_negative")
+    assert exo["step_time_1"] == tolerances.EXO_STEP_TIME_DRIFT
+    assert exo["J"] == 30 * tolerances.LEARNING["J"]
+    assert tolerances.learning("split_default") == tolerances.LEARNING
 
 
 def test_bench_device_and_speedup():

@@ -1,4 +1,4 @@
-"""Fitting to observed curves (`locad fit`, locad_jax.fitting): the loader's checks,
+"""Fitting to observed curves (`locad fit`, locad_jax.workflows.fitting): the loader's checks,
 the command line, and recovery of known parameters (slow).
 
 Recovery: observed curves are simulated at known parameters with one noise seed
@@ -184,10 +184,9 @@ def test_recovers_the_learning_rate_within_10_percent(lr_fit):
 @pytest.mark.slow
 def test_joint_fit_recovers_learning_rate_and_gain_scaling_within_25_percent(observed):
     """Two parameters that shape different parts of the curve: the feedback gains'
-    scaling sets the jump at the split, the learning rate the adaptation after it.
-    Measured over fit seeds 1-3 (04:50 UTC): learning rate -0.3%, -2.9%, -3.7%,
-    gain scaling -0.4%, +0.3%, +0.6%. (The learning rate and exploration at the
-    default rate are not jointly identifiable over 400 strides: docs/DIFFERENTIABLE.md.)"""
+    scaling sets the jump at the split, the learning rate the adaptation after it
+    (recovery errors over three fit seeds: docs/DIFFERENTIABLE.md). The learning rate and
+    exploration at the default rate are not jointly identifiable over 400 strides."""
     exp, obs, _, _ = observed["learning-rate-lower"]
     p = exp.params()
     true = {"learning_rate": float(p.learning_rate), "gain_scaling": float(p.gain_scaling)}

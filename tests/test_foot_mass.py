@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import locad_jax as lj
+from locad_jax.model.hooks import Sense
 from locad_jax import cli
 from locad_jax.model import controller
 from locad_jax.workflows import experiments
-from locad_jax.model.components import memory
 from locad_jax.workflows import measures
 from locad_jax.workflows import runner
 from locad_jax.model.components import sensing
@@ -101,19 +101,25 @@ def test_validation_names_the_field_and_range(name, value, match):
 
 
 def test_config_context_is_validated():
-    with pytest.raises(ValueError, match=r"config context='speed': must be one of \('belt_speeds', 'foot_mass'\)"):
+    with pytest.raises(ValueError, match=r"config context='speed': unknown component 'speed' in "
+                                         r"slot 'context'; known: belt_speeds, foot_mass"):
         lj.Config(context="speed")
 
 
 def test_foot_masses_and_context_over_time():
     body = replace_params(lj.Params(), **{"body.added_mass": [0.01, 0.0], "body.added_on": 10.0,
                                           "body.added_off": 20.0}).body
+    cfg = lj.Config()
+
+    def context(name, t):
+        c = lj.registry.get(name, "context")
+        return c.call("sense", (), Sense(TIED, jnp.asarray(t), cfg), lj.Params(body=body))[1]
+
     for t, want in [(0.0, 0.0), (10.0, 0.01), (19.9, 0.01), (20.0, 0.0)]:
         np.testing.assert_array_equal(swing.foot_masses(body, t), [0.05 + want, 0.05])
-        np.testing.assert_array_equal(
-            memory.CONTEXTS["foot_mass"].value(TIED, t, lj.Params(body=body)), [want, 0.0])
-    np.testing.assert_array_equal(memory.CONTEXTS["foot_mass"].anchor, [0.0, 0.0])
-    np.testing.assert_array_equal(memory.CONTEXTS["belt_speeds"].anchor, C.CONTEXT_ANCHOR)
+        np.testing.assert_array_equal(context("foot_mass", t).value, [want, 0.0])
+    np.testing.assert_array_equal(context("foot_mass", 0.0).anchor, [0.0, 0.0])
+    np.testing.assert_array_equal(context("belt_speeds", 0.0).anchor, C.CONTEXT_ANCHOR)
 
 
 def test_landing_geometry():

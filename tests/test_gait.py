@@ -1,4 +1,4 @@
-"""Gait analysis (locad_jax.gait) and the true-vs-estimated gradient table (analysis.gradients).
+"""Gait analysis (locad_jax.population.gait) and the true-vs-estimated gradient table (analysis.gradients).
 
 Every gait function shares one compiled Newton loop per process (the
 module-level ``gait._newton_jit``); the slow tests reuse it, plus one

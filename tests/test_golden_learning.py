@@ -6,30 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax.tools import reference
+from locad_jax.tools import reference, tolerances
 from locad_jax.model import stride as strides
 from locad_jax.model.params import as_arrays
 
 CASES = ["split_default", "split_noisy_fast", "tied_speed_change", "exo_negative"]
-
-
-def _groups():
-    g = {f"p_good_{i}": 1e-7 for i in range(1, 9)}
-    g.update({f"p_try_{i}": 1e-7 for i in range(1, 9)})
-    for c in ["J", "f_energy", "theta_end_1", "theta_end_2", "step_time_1", "step_time_2",
-              "step_energy_1", "step_energy_2", "state_1", "state_2", "state_5",
-              "context_1", "context_2"]:
-        g[c] = 1e-7
-    g.update({f"memory_M_{i}": 1e-6 for i in range(1, 17)})
-    g.update({"memory_e_1": 1e-6, "memory_e_2": 1e-6})
-    g.update({c: 1e-4 for c in ["state_3", "state_4", "t_start", "t_end"]})
-    return g
-
-
-TOL = _groups()
-# The one column where an accurate solution of the exoskeleton case exceeds the
-# README's (x30) tolerance: see test_exo_step_time_drift.
-EXO_DRIFT = {"step_time_1", "step_time_2"}
 
 
 @pytest.fixture(scope="module", params=CASES)
@@ -39,7 +20,7 @@ def case(request, ref_dir):
 
 
 def _scale(name):
-    return 30.0 if name == "exo_negative" else 1.0
+    return tolerances.learning_scale(name)
 
 
 def test_columns(case):
@@ -51,11 +32,9 @@ def test_columns(case):
 def test_within_tolerance(case):
     name, _, exp, ours = case
     bad = {}
-    for col, tol in TOL.items():
-        if name == "exo_negative" and col in EXO_DRIFT:
-            continue
+    for col, tol in tolerances.learning(name).items():
         err = float(np.max(np.abs(ours[col] - exp[col])))
-        if not err <= tol * _scale(name):
+        if not err <= tol:
             bad[col] = err
     assert not bad, bad
 
@@ -64,9 +43,9 @@ def test_gradient_and_cosine(case):
     name, _, exp, ours = case
     g = [f"grad_{i}" for i in range(1, 9)]
     rel = np.abs(ours[g].to_numpy() - exp[g].to_numpy()) / np.maximum(1.0, np.abs(exp[g].to_numpy()))
-    assert rel.max() <= 1e-2 * _scale(name)
+    assert rel.max() <= tolerances.GRADIENT_RELATIVE * _scale(name)
     assert (ours.memory_cos.isna() == exp.memory_cos.isna()).all()
-    assert np.nanmax(np.abs(ours.memory_cos - exp.memory_cos)) <= 1e-3 * _scale(name)
+    assert np.nanmax(np.abs(ours.memory_cos - exp.memory_cos)) <= tolerances.MEMORY_COSINE * _scale(name)
 
 
 def test_exo_step_time_drift(ref_dir):
@@ -89,8 +68,8 @@ def test_exo_step_time_drift(ref_dir):
         _, outs = walk(s, p, jnp.asarray(r.t_start))
         worst = max(worst, float(np.max(np.abs(np.asarray(outs.step_time)
                                                 - [r.step_time_1, r.step_time_2]))))
-    assert worst <= 1e-7 * 30
+    assert worst <= tolerances.LEARNING["step_time_1"] * _scale("exo_negative")
     ours = reference.replay_learning(d)
     drift = float(np.max(np.abs(ours[["step_time_1", "step_time_2"]].to_numpy()
                                 - exp[["step_time_1", "step_time_2"]].to_numpy())))
-    assert drift <= 3.5e-6
+    assert drift <= tolerances.EXO_STEP_TIME_DRIFT

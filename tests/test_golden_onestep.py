@@ -4,10 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from locad_jax.tools import reference
+from locad_jax.tools import reference, tolerances
 
-TOL = {"tied": 1e-8, "split": 1e-8, "ramp": 1e-8, "off_nominal": 1e-8, "knot": 1e-7,
-       "exo": 1e-6, "exo_negative": 1e-6}
+TOL = tolerances.ONESTEP
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """The learner's window moments, kept up to date stride by stride, against a direct fit.
 
 The learner no longer forms the window's Gram matrix every stride: it slides
-the mean and centred second moment (:func:`locad_jax.learner.slide`). These
+the mean and centred second moment (:func:`locad_jax.model.components.learner.slide`). These
 tests bound the rounding this accumulates, on synthetic rows like the
 learner's (offset far larger than the spread, with jumps) and on a real run
 through the nearly collinear strides after the split, where the fit is
@@ -66,7 +66,7 @@ def snapshots():
     for _ in range(60):
         res = lj.simulate(key, schedule=schedule, carry=res.carry,
                           config=lj.Config(n_strides=5, record=("J",)))
-        states.append(res.carry.learner)
+        states.append(res.carry.states["least_squares"])
     return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
 
 

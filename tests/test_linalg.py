@@ -1,4 +1,4 @@
-"""The learner's small solves (:mod:`locad_jax.linalg`) against LAPACK and numpy."""
+"""The learner's small solves (:mod:`locad_jax.numerics.linalg`) against LAPACK and numpy."""
 
 import jax
 import jax.numpy as jnp

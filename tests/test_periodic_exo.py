@@ -22,7 +22,8 @@ from locad_jax.model import walker
 from locad_jax.model import schedule as sch
 from locad_jax.model.config import Config
 from locad_jax.model.controller import Controls
-from locad_jax.model.components.devices import REGISTRY, periodic
+from locad_jax.model import registry
+from locad_jax.model.components.devices import periodic
 from locad_jax.model.components.devices.periodic import ImpulseTrain, PeriodicExoskeleton
 from locad_jax.model.params import Params, replace_params, validate_params
 
@@ -44,11 +45,14 @@ def _controls():
 
 
 def test_default_params_have_no_periodic_exoskeleton():
-    """Magnitude 0 (the default, whatever the other fields): the device is not used at all."""
+    """Not selected, with magnitude 0 (whatever the other fields): the device is not used at
+    all; a non-zero magnitude without it selected is an error naming both."""
     p = replace_params(Params(), **{"exo_periodic.period": 3.5, "exo_periodic.phase": 0.3,
                                     "exo_periodic.phase_gain": [0.5, 0.1]})
     assert cfg.resolve(Config(), TIED, p) == CONFIG
     assert "exo_periodic" not in CONFIG.devices
+    with pytest.raises(ValueError, match="params exo_periodic: .*'exo_periodic'.*devices"):
+        cfg.resolve(Config(), TIED, replace_params(p, **{"exo_periodic.magnitude": 0.01}))
 
 
 def test_zero_magnitude_impulse_train_leaves_the_step_bitwise_unchanged():
@@ -113,10 +117,9 @@ def test_an_impulse_in_the_second_half_acts_on_the_new_stance_leg():
 
 def test_resolve_counts_the_impulses_a_half_step_can_hold():
     p = replace_params(Params(), **{"exo_periodic.magnitude": 0.03, "exo_periodic.period": 3.5})
-    conf = cfg.resolve(Config(), TIED, p)
-    assert conf.devices == ("exo_periodic",)
-    assert conf.segments == CONFIG.segments + int(cfg.MAX_HALF_STEP // 3.5) + 1
-    assert REGISTRY["exo_periodic"].field == "exo_periodic"
+    conf = cfg.resolve(Config(devices=("exo_periodic",)), TIED, p)
+    assert conf.segments == CONFIG.segments + int(C.MAX_HALF_STEP // 3.5) + 1
+    assert registry.get("exo_periodic").group == "exo_periodic"
 
 
 @pytest.mark.parametrize("name,value", [

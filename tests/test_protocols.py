@@ -143,5 +143,8 @@ def test_toml_experiment(tmp_path):
 
 def test_experiments_page_is_current():
     here = os.path.dirname(__file__)
+    from locad_jax.workflows.experiments import docs
+
     with open(os.path.join(here, "..", "docs", "EXPERIMENTS.md")) as f:
-        assert f.read() == ex.markdown_table()
+        text = f.read()
+    assert docs.BEGIN in text and text == docs.page(text)

@@ -19,11 +19,11 @@ import pytest
 import locad_jax as lj
 from locad_jax import cli
 from locad_jax.workflows import experiments as ex
-from locad_jax.workflows import plots
+from locad_jax.workflows import plots, summary
 from locad_jax.workflows import runner
 from locad_jax.workflows import sweep
 from locad_jax.workflows import writing
-from locad_jax.workflows.table import COLUMNS, columns_markdown, population_table
+from locad_jax.workflows.table import columns, columns_markdown, population_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHORT = """
@@ -118,7 +118,7 @@ def _mixed_population(short, gain0=(0.0, 1.0, 1.0)):
 def test_summary_and_figure_show_falls_and_keep_every_panel(short, monkeypatch):
     e, r, df = _mixed_population(short)
     assert r.fallen.tolist() == [True, False, False]
-    text = cli.summary(e, df, 1.0, 3, 80, r.fallen, r.fall_stride)
+    text = summary.summary(e, df, 1.0, 3, 80, r.fallen, r.fall_stride)
     assert f"falls: 1 of 3 (participant 0 at stride {r.fall_stride[0]})" in text
     assert "over the survivors" in text
     figs = []
@@ -418,7 +418,7 @@ def test_every_column_is_described_in_the_file_and_the_docs(short_run):
         assert f.read() == columns_markdown()
     schema = pq.read_schema(short_run / "strides.parquet")
     meta = json.loads(schema.metadata[b"locad.columns"])
-    assert set(schema.names) <= set(COLUMNS) and set(meta) == set(schema.names)
+    assert set(schema.names) <= set(columns()) and set(meta) == set(schema.names)
     assert meta["stride_frequency_hz"]["unit"] == "Hz" and "stride 0" in \
         meta["stride_frequency_hz"]["description"]
     assert schema.field("time_s").metadata[b"unit"] == b"s"

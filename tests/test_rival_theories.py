@@ -20,11 +20,14 @@ from locad_jax.workflows import protocols as pr
 from locad_jax.workflows import runner
 from locad_jax.model.components import task_error as te
 from locad_jax.workflows import theories
+from locad_jax.model import registry as lj_registry
+from locad_jax.population import gait as lj_gait
 from locad_jax.model.config import Config
+from locad_jax.model.hooks import Observe
 from locad_jax.model.params import Params, replace_params, validate_params
-from locad_jax.population.simulation import participant_keys, simulate
+from locad_jax import participant_keys, simulate
 from locad_jax.model.components import sensing
-from locad_jax.workflows.table import COLUMNS
+from locad_jax.workflows.table import columns
 
 RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-realignment-50",
           "proprioceptive-realignment-100")
@@ -33,7 +36,7 @@ RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-reali
 # ---------------------------------------------------------------- validation, registry
 
 def test_task_error_needs_the_observer():
-    with pytest.raises(ValueError, match="sensing.*needs sensing 'observer'"):
+    with pytest.raises(ValueError, match="sensing=.*'task_error' needs component 'observer'"):
         Config(objective="task_error")
     Config(objective="task_error", sensing="observer")
 
@@ -64,7 +67,7 @@ def test_rival_experiments_are_theories_on_the_classic_protocol():
         assert "proprio_correction" in e.records
         assert e.params().observer.recalibration == int(name.rsplit("-", 1)[1]) / 100
     for col in ("proprio_correction_1", "proprio_correction_2", "common_speed_estimate"):
-        assert col in COLUMNS
+        assert col in columns()
 
 
 # ---------------------------------------------------------------- the observer
@@ -107,7 +110,8 @@ def test_observer_recalibrates_proprioception_only():
         assert float(omega_hat) == pytest.approx(0.3 + r * 0.12)     # leg 2's correction
     params = Params()._replace(observer=observer.ObserverParams(recalibration=1.0))
     s = jnp.asarray([0.0, 0.3, 0.0, 0.0, 0.35])
-    _, obs = sensing.REGISTRY["observer"].observe(st, s, jnp.asarray(-0.29), 0.0, params)
+    _, obs = lj_registry.get("observer").call("observe", st, Observe(s, jnp.asarray(-0.29), 0.0,
+                                                                     True, Config()), params)
     assert float(obs.v_lab) == pytest.approx(0.3 - 0.29)                # vision untouched
 
 
@@ -133,14 +137,15 @@ def test_observer_without_recalibration_walks_as_the_release():
         c = strides.init_carry(schedule, cfg, params=params)
 
         def body(carry, _):
-            s_, t, ss = carry
-            s_, outs, ss, _ = strides.walk_components(s_, p, t, params, z, schedule, cfg, ss, ())
-            return (s_, outs.t_midstance[1], ss), (s_, outs.theta_end, outs.energy)
+            s_, t, states = carry
+            s_, outs, states, _ = strides.walk_stride(s_, p, t, params, z, schedule, cfg, states)
+            return (s_, outs.t_midstance[1], states), (s_, outs.theta_end, outs.energy)
 
-        return jax.jit(lambda c0: jax.lax.scan(body, c0, None, length=12))((c.s, c.t, c.sensing))
+        return jax.jit(lambda c0: jax.lax.scan(body, c0, None, length=12))((c.s, c.t, c.states))
 
     _, base = run("velocity_noise")
-    (_, _, ss), obs = run("observer")
+    (_, _, states), obs = run("observer")
+    ss = states["observer"]
     for a, b in zip(base, obs):
         np.testing.assert_array_equal(a, b)
     assert ss.correction[0] > 0 > ss.correction[1]        # the observer did run
@@ -172,7 +177,7 @@ def test_tied_memory_is_monotone_in_speed():
 
 @pytest.mark.slow
 def test_tied_memory_table_is_the_default_controllers_tied_walking():
-    np.testing.assert_allclose(te.tied_kinematics(), te.TIED_KINEMATICS, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lj_gait.tied_kinematics(), te.TIED_KINEMATICS, rtol=1e-9, atol=1e-12)
 
 
 # ---------------------------------------------------------------- claims (slow)

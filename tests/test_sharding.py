@@ -76,7 +76,7 @@ print(jax.local_device_count(), int(res.fallen.sum()), bool(jax.numpy.isfinite(r
 def test_a_large_population_on_two_host_devices_does_not_hang():
     """1,024 rows on 2 CPU devices of a 2-core machine: jaxlib splits a LAPACK call of 512
     factorisations over its thread pool and, with every pool thread waiting so, hung (before
-    :func:`locad_jax.linalg.spd_solve` cut the calls into chunks below its threshold)."""
+    :func:`locad_jax.numerics.linalg.spd_solve` cut the calls into chunks below its threshold)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     try:
         out = subprocess.run([sys.executable, "-c", HANG], env=env, capture_output=True,

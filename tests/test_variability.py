@@ -16,7 +16,7 @@ from locad_jax.workflows import runner
 from locad_jax.workflows import sweep
 from locad_jax.workflows import variability as va
 from locad_jax.model.params import flat_params
-from locad_jax.population.simulation import participant_keys
+from locad_jax import participant_keys
 
 
 def _draws(exp, n, first=0, seed=0, **overrides):

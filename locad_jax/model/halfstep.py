@@ -61,8 +61,8 @@ def _interpolant_matrices(n: int):
     The interpolant is the Legendre series through the nodes (coefficients
     ``(2k + 1)/2 sum_i w_i P_k(x_i) f_i``), rewritten in powers of ``u`` so
     that evaluating it is Horner's rule (a short elementwise chain that XLA
-    fuses) instead of the three-term recurrence: 30% fewer operations in
-    a half step, and so a quicker compile. Numpy arrays (program constants).
+    fuses) instead of the three-term recurrence: fewer operations in a half
+    step, and so a quicker compile. Numpy arrays (program constants).
     """
     x, w = np.polynomial.legendre.leggauss(n)
     V = np.stack([np.polynomial.legendre.Legendre.basis(k)(x) for k in range(n)])

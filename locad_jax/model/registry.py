@@ -47,6 +47,14 @@ def register(component: Component, *, replace: bool = False) -> Component:
     return component
 
 
+def unregister(name: str) -> Component:
+    """Remove the component ``name`` (a user's; returns it). Parameter trees made while it
+    was registered keep its group."""
+    if name in {c.name for c in BUILTIN}:
+        raise ValueError(f"component {name!r} is built in; it cannot be unregistered")
+    return _REGISTRY.pop(get(name).name)
+
+
 def _load_plugins() -> None:
     global _plugins_loaded
     if _plugins_loaded:

@@ -3,9 +3,7 @@
 On a CPU, XLA hands reductions, dots and elementwise chains to YNNPACK
 (``xla_cpu_experimental_ynn_fusion_type``). The model's reductions are tiny
 (a window of 30 rows, a dozen quadrature nodes), and through YNNPACK they are
-slow: one mean over the learner's window took 1.5 ms of a 10.7 ms stride at
-1,024 participants. Without those fusions (XLA's own loops) the classic
-protocol ran about 1.5x faster at 1,024 participants (README, "Benchmark"). The
+slow; XLA's own loops are much faster at these sizes (docs/PERFORMANCE.md). The
 option applies to this package's programs only (per-program compiler
 options), only on a CPU, and only where the installed XLA knows it.
 """
@@ -69,7 +67,7 @@ def jit(fun=None, **kwargs):
 
 def use_cpu_devices(n: int | None = None) -> None:
     """Split CPU work over ``n`` host devices (default: one per usable core), so that a
-    population runs on every core (:func:`locad_jax.simulation.row_sharding`).
+    population runs on every core (:func:`locad_jax.population.simulation.row_sharding`).
 
     Must run before JAX starts its backend; with ``--xla_force_host_platform_device_count``
     in ``XLA_FLAGS`` it does nothing.

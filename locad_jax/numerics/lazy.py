@@ -8,9 +8,9 @@ not at all. That pays where the predicate is rare and shared, as events in a
 half step are (a belt-speed knot falls in few half steps) or the learner's
 periodic refresh (all participants share the stride index). A while loop
 cannot be transposed: callers that ``jax.grad`` must carry their own
-derivative rule (:func:`locad_jax.halfstep.half_step`,
-:func:`locad_jax.learner.refresh`), unless nothing differentiated flows into
-it (the blocks of noise in :mod:`locad_jax.simulation`, drawn from keys).
+derivative rule (:func:`locad_jax.model.halfstep.half_step`,
+:func:`locad_jax.model.components.learner.refresh`), unless nothing differentiated flows into
+it (the blocks of noise in :mod:`locad_jax.population.simulation`, drawn from keys).
 """
 
 import jax

@@ -41,8 +41,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model import noise as noise_mod
+from ..model import registry
 from ..model import schedule as sch
 from ..model import spec as sp
+from ..model.component import SLOTS
 from ..model.config import Config
 from ..model.params import Params, specs
 from ..numerics import compiler
@@ -216,6 +218,14 @@ def gradient_function(objective: Callable, names, *, schedule, config: Config = 
             or not 1 <= block <= config.n_strides:
         raise ValueError(f"block={block!r}: must be an integer in [1, n_strides={config.n_strides}]")
     names, x0, labels, shapes, put = _setter(params, names)
+    for name in names:
+        group = name.partition(".")[0] if "." in name else None
+        owner = None if group is None else registry.owner(group)
+        if owner is not None and owner.name not in config.selected:
+            field = SLOTS[owner.slot].field
+            raise ValueError(f"names: {name!r} belongs to component {owner.name!r}, which "
+                             f"config {field}={getattr(config, field)!r} does not select "
+                             "(select it to differentiate with respect to its parameters)")
     if not isinstance(block, (int, np.integer)) or block % config.record_every:
         raise ValueError(f"block={block!r}: must be a multiple of record_every="
                          f"{config.record_every}")
@@ -272,7 +282,7 @@ def value_and_grad(objective: Callable, names, *, schedule, config: Config = Con
                    block: int | None = None) -> Gradient:
     """Value and gradient of ``objective`` at ``params`` (see :func:`gradient_function`).
 
-    Example:
+    Examples:
       >>> import locad_jax as lj
       >>> g = lj.value_and_grad(lambda r: r.records["J"][:, -1], ["learning_rate"],
       ...                       schedule=[[0, -0.35, -0.35]],

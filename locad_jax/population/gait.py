@@ -108,7 +108,7 @@ def stride_map(state, p, v_belts=None, params: Params = Params(), config: Config
 
     Args:
       state: (5,) mid-stance state (theta, omega, y, S, v_sw); theta is ~0 at mid-stance.
-      p: (8,) controller (:data:`locad_jax.constants.DEFAULT_P`'s layout).
+      p: (8,) controller (:data:`locad_jax.model.constants.DEFAULT_P`'s layout).
       v_belts: (2,) constant belt speeds (non-dimensional, sqrt(g L); negative), or None
         with ``schedule``.
       params: parameters (devices, gains, ``gain_scaling``, body); noise parameters unused.
@@ -125,7 +125,7 @@ def stride_map(state, p, v_belts=None, params: Params = Params(), config: Config
 
 def stride_outputs(state, p, v_belts=None, params: Params = Params(), config: Config = Config(),
                    t=0.0, schedule: sch.BeltSchedule | None = None):
-    """:func:`stride_map` and the stride's per-step :class:`~locad_jax.walker.StepOut` (2,)."""
+    """:func:`stride_map` and the stride's per-step :class:`~locad_jax.model.walker.StepOut` (2,)."""
     schedule = _schedule(v_belts, schedule)
     config = _resolve(config, schedule, params)
     return _walk_jit(jnp.asarray(state, jnp.float64), jnp.asarray(p, jnp.float64),
@@ -285,7 +285,9 @@ def periodic_gait(p, v_belts=None, params: Params = Params(), config: Config = C
     Args:
       p: (8,) controller; v_belts: (2,) belt speeds (non-dimensional), or ``schedule``
         (constant over the stride for a fixed point to exist).
-      params, config, t: as in :func:`stride_map`.
+      params: as in :func:`stride_map`.
+      config: as in :func:`stride_map`.
+      t: as in :func:`stride_map`.
       initial: (5,) or (4,) initial guess (e.g. the walker's current mid-stance state).
       iterations: static number of Newton iterations at the target (>= 1).
       continuation: static number of continuation iterations (>= 0). From a given
@@ -355,7 +357,10 @@ def gain_scaling_curve(scales, p=C.DEFAULT_P, v_belts=(-0.35, -0.35), params: Pa
 
     Args:
       scales: (n,) values of ``Params.gain_scaling`` (0: no feedback), >= 0.
-      p, v_belts, params, config: as in :func:`floquet_multipliers`.
+      p: as in :func:`floquet_multipliers`.
+      v_belts: as in :func:`floquet_multipliers`.
+      params: as in :func:`floquet_multipliers`.
+      config: as in :func:`floquet_multipliers`.
 
     Returns:
       (n,) ``max |multiplier|`` (>= 1: not asymptotically stable; NaN: no gait found).

@@ -52,7 +52,9 @@ def run(key, params, schedule, p_default, carry, noise, config, checkpoint: int 
 
     Args:
       key: the participant's key, or None with explicit ``noise``.
-      params, schedule, p_default: prepared inputs (float64 arrays).
+      params: prepared parameters (float64 arrays).
+      schedule: the belt schedule (float64).
+      p_default: (8,) the default controller.
       carry: a :class:`Carry` to continue from, or None.
       noise: explicit draws (n_strides, ...), or None.
       config: resolved static configuration.

@@ -44,7 +44,7 @@ def simulate(key, params: Params = Params(), schedule=None, config: Config = Con
     Returns:
       :class:`SimResult`.
 
-    Example:
+    Examples:
       >>> from locad_jax import simulate, Config, participant_keys
       >>> res = simulate(participant_keys(0, 1)[0], schedule=[[0, -0.35, -0.35]],
       ...                config=Config(n_strides=40))

@@ -1,10 +1,10 @@
 """Compile time of every experiment's programs: ``python -m locad_jax.tools.bench_compile``.
 
 For each experiment (default: one per distinct compiled program, the first
-of its kind in :data:`locad_jax.experiments.REGISTRY`; ``--all``: every
+of its kind in :data:`locad_jax.workflows.experiments.REGISTRY`; ``--all``: every
 one), JAX's in-memory caches are cleared, the persistent compilation cache
 is off, and one participant walks the experiment's whole protocol as
-``locad run`` does (:func:`locad_jax.runner.run`). Printed per experiment:
+``locad run`` does (:func:`locad_jax.workflows.runner.run`). Printed per experiment:
 the XLA compile time (sum of JAX's ``backend_compile`` events), the number of
 programs compiled, the wall time of the whole run (compile included) and
 whether the compile time is under ``--target`` seconds. ``--json``: a JSON
@@ -19,17 +19,20 @@ import time
 
 import jax
 
+from ..model.config import Config
+from ..population.inputs import check_run
+from ..population.streams import participant_keys
 from ..workflows import experiments, runner
 from .bench import _COMPILE_S, device_info   # bench's listener collects XLA compile events
 
 
 def program_kind(exp) -> tuple:
     """What decides an experiment's compiled program (static config, schedule shape, chunk)."""
-    keys = runner.participant_keys(0, 1)
+    keys = participant_keys(0, 1)
     params, schedule = exp.population(keys)
     chunk = runner.chunk_size(exp.n_strides)
-    cfg = runner.config_for(params, schedule, chunk, record=runner.TABLE_RECORDS,
-                            **(exp.config or {}))
+    _, _, cfg, _ = check_run(params, schedule, Config(n_strides=chunk, record=runner.TABLE_RECORDS,
+                                                      **(exp.config or {})), 1)
     rem = exp.n_strides % chunk
     return (cfg.replace(n_strides=1, record_every=1), tuple(schedule.t.shape), chunk, rem,
             tuple(exp.records))

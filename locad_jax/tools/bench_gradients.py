@@ -14,7 +14,7 @@ Two parts (``--parts``):
   (``--participants``).
 
 The objective is the step length asymmetry of the last stride
-(:func:`locad_jax.measures.step_length_asymmetry` of the records
+(:func:`locad_jax.workflows.measures.step_length_asymmetry` of the records
 ``theta_end``, ``v_belt``; relative to the fast belt), averaged over the
 participants. Prints a text summary, or JSON with ``--json``.
 """

@@ -1,7 +1,7 @@
 """Sweeps on a Dask distributed cluster (workflow layer; ``pip install 'locad_jax[cluster]'``).
 
 ``locad sweep SPEC --scheduler ADDRESS`` sends the sweep's missing chunks
-(:func:`locad_jax.sweep.run_chunk`) as tasks to a running cluster;
+(:func:`locad_jax.workflows.sweep.run_chunk`) as tasks to a running cluster;
 ``--workers N`` starts a :class:`distributed.LocalCluster` of N worker
 processes for the time of the sweep. Dask is imported here only, on demand:
 the model layer never imports it.

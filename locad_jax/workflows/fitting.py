@@ -10,7 +10,7 @@ Method (also written into ``fit.json``):
   of ``participants_model`` (K) simulated participants with common random
   numbers: the same K keys (from ``seed``) at every evaluation, so the loss
   is a deterministic, smoother function of the parameters. The asymmetry is
-  :func:`locad_jax.measures.step_length_asymmetry` of the records
+  :func:`locad_jax.workflows.measures.step_length_asymmetry` of the records
   ``theta_end`` and ``v_belt``, the table's ``step_length_asymmetry``
   (tested equal); participants that fell are left out of the average from
   their fall on.
@@ -401,7 +401,7 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
 
     Args:
       observed: a DataFrame (checked as :func:`load_observed`) or a file path.
-      experiment: an :class:`~locad_jax.experiments.Experiment` or its name.
+      experiment: an :class:`~locad_jax.workflows.experiments.Experiment` or its name.
       names: scalar parameters to fit (dotted names of ``locad params``).
       n_strides: strides simulated (default: up to the last observed stride);
         observed strides at or beyond it are ignored.

@@ -114,7 +114,7 @@ def save_panels(df, exp, path, overrides=None):
     """Write the run's figure (PNG at ``path``); returns ``path``.
 
     Args:
-      df: the run's table (:func:`locad_jax.table.population_table`).
+      df: the run's table (:func:`locad_jax.workflows.table.population_table`).
       exp: the experiment (name, figure, protocol).
       path: PNG file.
       overrides: the ``--set`` changes, shown in the title.

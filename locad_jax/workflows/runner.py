@@ -38,7 +38,7 @@ class PopulationRun(NamedTuple):
     varied: tuple = ()
 
     def table(self, protocol=None):
-        """The per-stride table (:func:`locad_jax.table.population_table`) of this run,
+        """The per-stride table (:func:`locad_jax.workflows.table.population_table`) of this run,
         with a column per parameter drawn per participant (``varied``, named after
         the parameter, dotted names kept: ``learning_rate``, ``exo_periodic.phase``)."""
         df = population_table(self.records, self.strides, protocol,
@@ -74,7 +74,7 @@ def device_groups(blocks: list) -> list:
     """Blocks run together, one per local device: with D devices, D consecutive
     blocks' rows form one call (padded with copies of the first block), sharded so
     that each device holds one block of :data:`BLOCK_ROWS` rows, the shape every
-    block has on one device (:func:`locad_jax.simulation.row_sharding`). One
+    block has on one device (:func:`locad_jax.population.simulation.row_sharding`). One
     device: the blocks themselves."""
     d = jax.local_device_count()
     if d < 2:

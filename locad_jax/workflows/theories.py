@@ -1,11 +1,11 @@
 """Theories of locomotor adaptation, as changes applied on top of any experiment.
 
 A :class:`Theory` is what the learner minimises or how it senses, written as
-static :class:`~locad_jax.config.Config` changes (``config``: objective,
+static :class:`~locad_jax.model.config.Config` changes (``config``: objective,
 sensing path, switches) and parameter changes by dotted name
 (``settings``), applied over an experiment's own (:func:`apply`). Adding a
 theory is one entry in :data:`THEORIES`; ``locad compare PROTOCOL``
-(:mod:`locad_jax.compare`) runs a protocol under each, as the paper's
+(:mod:`locad_jax.workflows.compare`) runs a protocol under each, as the paper's
 Figs. 8-9 do for the classic split belt.
 """
 

@@ -102,7 +102,7 @@ def slide(m: Moments, old, new, rows) -> Moments:
 def refresh(m: Moments, rows, due) -> Moments:
     """``moments(rows)`` where ``due`` (() bool), else ``m``.
 
-    The direct moments are computed only when due (:func:`locad_jax.lazy.when`:
+    The direct moments are computed only when due (:func:`locad_jax.numerics.lazy.when`:
     under ``vmap`` when any participant is due; they share the stride index,
     so all are due at the same strides). Its derivative is that of the select.
     """
@@ -141,7 +141,7 @@ def fit(m: Moments, newest, n_z: int, valid=True):
 
     The centring absorbs the constant column exactly; the regressors are
     scaled to unit norm before the normal equations are solved by a
-    Cholesky factorisation (:func:`locad_jax.linalg.spd_solve`): fixed-size,
+    Cholesky factorisation (:func:`locad_jax.numerics.linalg.spd_solve`): fixed-size,
     vmappable work whose error (~cond^2 eps, ~1e-8 relative at the collinear
     strides after a split) is far below the learner's sensitivity.
 
@@ -206,7 +206,7 @@ def model_gradient(beta, internal_model: bool):
 def gradient_step(g, learning_rate, radius, relax: float = 0.0):
     """``-alpha g``, rescaled to length ``radius`` if longer (trust region).
 
-    ``relax`` > 0: the smooth clip :func:`locad_jax.relax.clip_factor`.
+    ``relax`` > 0: the smooth clip :func:`locad_jax.numerics.relax.clip_factor`.
     """
     dg = -learning_rate * g
     norm = safe.norm(dg)

@@ -62,7 +62,7 @@ def use(state: MemoryState, p_good, g, p_default, params, last_J=None,
     ``rate_eff = alpha_m ((1 + cos)/2)^power``, 0 when ``cos < 0``, ``alpha_m``
     when the cosine with ``-g`` is undefined (0/0). With ``last_J`` given
     (energy gate), no step is taken when ``last_J < J_mem``. ``relax`` > 0:
-    both switches smooth (:mod:`locad_jax.relax`).
+    both switches smooth (:mod:`locad_jax.numerics.relax`).
     """
     rate, power = params.memory_rate, params.cosine_power
     pm, Jm = recall(state.M, state.e, state.c, p_default, params.nominal_energy, anchor)
@@ -112,7 +112,7 @@ def form(state: MemoryState, mu: MemoryUse, i, p_good, J, p_default, params, exa
          anchor=C.CONTEXT_ANCHOR, relax: float = 0.0):
     """Step 12: memory formation after stride ``i`` (only if ``i >= 1`` and the stride
     was better than remembered, ``J < J_mem``, or the memory pointed away, ``cos < 0``).
-    ``relax`` > 0: both comparisons smooth, joined by a soft or (:mod:`locad_jax.relax`).
+    ``relax`` > 0: both comparisons smooth, joined by a soft or (:mod:`locad_jax.numerics.relax`).
 
     Returns the state with new slopes (the context is unchanged).
     """

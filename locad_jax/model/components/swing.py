@@ -41,7 +41,7 @@ foot, which lifts off at push-off.
 The protocol's change of mass is ``body.added_mass`` (2,), on for strides
 that start in ``[body.added_on, body.added_off)`` (non-dimensional time):
 foot masses ``m = body.foot_mass + added_mass * on``. The memory's
-``foot_mass`` context (:mod:`locad_jax.memory`) is the added mass that is on.
+``foot_mass`` context (:mod:`locad_jax.model.components.memory`) is the added mass that is on.
 """
 
 import math

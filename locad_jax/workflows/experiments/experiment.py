@@ -110,7 +110,7 @@ class Experiment(NamedTuple):
 
     def with_vary(self, dists: dict) -> Experiment:
         """This experiment with parameter distributions ``{name: Dist or text}`` added
-        (:mod:`locad_jax.variability`); one of ``learning_rate`` replaces the
+        (:mod:`locad_jax.workflows.variability`); one of ``learning_rate`` replaces the
         learning-rate spread, and ``none`` removes a parameter's variation."""
         from .. import variability as va
 

@@ -10,14 +10,13 @@ import numpy as np
 import pandas as pd
 
 from locad_jax.model import constants as C
+from locad_jax.workflows.experiments import EXPLICIT_LABEL as LABEL
 
 SLA = "step_length_asymmetry"
 
 
 def window_s(protocol):
     """``(t_on, t_off)`` in seconds of a protocol's ``explicit-feedback`` phases."""
-    from locad_jax.model.components.explicit import LABEL
-
     span = protocol.span(LABEL)
     if span is None:
         raise ValueError(f"protocol has no phase labelled {LABEL!r}")

@@ -10,7 +10,8 @@
     locad params
     locad components
     locad report [--participants N] [--seed S] [--vary NAME=DIST ...] [--out DIR]
-    locad claims [--grid SPEC] [--participants N] [--strides N] [--out DIR] [--scheduler ADDRESS | --workers N]
+    locad claims [--grid SPEC] [--participants N] [--strides N] [--out DIR]
+                 [--scheduler ADDRESS | --workers N]
     locad compare EXPERIMENT [--participants N] [--seed S] [--strides N]
               [--theories A,B,...] [--out DIR]
     locad fit OBSERVED.csv --experiment NAME --fit NAME[,NAME...] [--strides N]
@@ -19,8 +20,8 @@
 :mod:`.main` parses the command line and dispatches; :mod:`.commands` runs
 each command through the workflows (:mod:`locad_jax.workflows`), checking
 the input and the output folder first (:mod:`.arguments`) and writing the
-table, run record and figure atomically. Bad input gives one line (``locad: error: ...``, exit 2) before
-anything runs; Ctrl-C gives one line (exit 130). JAX, pandas and matplotlib
+table, run record and figure atomically. Bad input gives one line
+(``locad: error: ...``, exit 2) before anything runs; Ctrl-C gives one line (exit 130). JAX, pandas and matplotlib
 are imported only by the commands that simulate, so ``locad experiments`` and
 ``locad --help`` start at once. JAX's persistent compilation cache is on
 (``$XDG_CACHE_HOME/locad_jax/jax``, else ``~/.cache/locad_jax/jax``) unless

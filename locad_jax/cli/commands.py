@@ -64,6 +64,9 @@ def cmd_run(args):
             exp = Experiment.from_dict(rec["experiment_spec"])
             overrides = {k: v if isinstance(v, list) else float(v)
                          for k, v in rec["overrides"].items()}
+        except ImportError as err:
+            raise ValueError(f"--from {args.from_run}: the experiment imports {err.name!r}, "
+                             "which cannot be imported (put its folder on PYTHONPATH)") from None
         except (KeyError, TypeError, AttributeError) as err:
             raise ValueError(f"--from {args.from_run}: experiment_spec or overrides is "
                              f"malformed ({type(err).__name__}: {err})") from None

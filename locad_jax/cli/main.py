@@ -31,6 +31,13 @@ def cluster_options(p) -> None:
                    "cluster of N worker processes (one thread each)")
 
 
+def population_options(p, size: str) -> None:
+    p.add_argument("--participants", type=int, help=f"{size} (default: {DEFAULT_PARTICIPANTS})")
+    p.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
+    p.add_argument("--strides", type=int, help="strides to simulate (default: the "
+                                               "experiment's)")
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="locad", formatter_class=_Help,
                                  description="LocAd locomotor adaptation simulator")
@@ -62,11 +69,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--from", dest="from_run", metavar="RUN.json",
                    help="rerun the run recorded in a run.json (same experiment, settings, "
                         "seed, participants and strides: the same table, bitwise)")
-    r.add_argument("--participants", type=int, help=f"population size (default: "
-                                                    f"{DEFAULT_PARTICIPANTS})")
-    r.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
-    r.add_argument("--strides", type=int, help="strides to simulate (default: the "
-                                               "experiment's)")
+    population_options(r, "population size")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change a parameter (e.g. learning_rate=2e-4); repeatable; the "
                         "settable NAMEs, with defaults and ranges, are listed by `locad params`")
@@ -113,11 +116,7 @@ def parser() -> argparse.ArgumentParser:
                  "symmetry, ...): compare.csv and one figure", parents=[jax_opts])
     cp.add_argument("experiment", help="a name or release alias (see `locad experiments`) or "
                     "a .toml file")
-    cp.add_argument("--participants", type=int, help=f"population size per theory (default: "
-                                                     f"{DEFAULT_PARTICIPANTS})")
-    cp.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
-    cp.add_argument("--strides", type=int, help="strides to simulate (default: the "
-                                                "experiment's)")
+    population_options(cp, "population size per theory")
     cp.add_argument("--theories", metavar="A,B", help="comma-separated theory names (default: "
                     "all registered; docs/COMPARE.md lists them)")
     cp.add_argument("--out", help="output folder (default: runs/compare-<experiment>-"

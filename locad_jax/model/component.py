@@ -53,7 +53,7 @@ class Slot(NamedTuple):
     doc: str
 
 
-#: The slots, in the model's order of operations within a stride (MODEL.md "The stride").
+#: The slots, in the model's order of operations within a stride (docs/MODEL.md, "The stride").
 SLOTS = {s.name: s for s in (
     Slot("learner", "learner", False, ("propose", "update", "record"), ("propose", "update"),
          "reinforcement learner: the gradient step at the stride's start, the refit at its end"),

@@ -213,6 +213,9 @@ def segments_needed(schedule: sch.BeltSchedule, n_events: int) -> int:
     holds at most ``floor(MAX_HALF_STEP / gap) + 1`` knots (``gap``: the
     smallest positive knot spacing over every schedule of a batch).
     """
+    if not is_concrete(schedule.t):
+        raise ValueError("schedule: its knot times must be concrete to resolve the config "
+                         "(resolve it outside the transform and pass the resolved config)")
     gap = sch.min_knot_gap(schedule)
     knots = 1 if not np.isfinite(gap) else int(C.MAX_HALF_STEP // gap) + 1
     return 1 + knots + n_events

@@ -1,4 +1,4 @@
-"""Constants of the model, as the reference release sets them (MODEL.md).
+"""Constants of the model, as the reference release sets them (docs/MODEL.md).
 
 Everything is non-dimensional: lengths in leg lengths, masses in body mass,
 time in sqrt(L/g), speeds in sqrt(g L).

@@ -116,7 +116,8 @@ def walk_stride(s, p_cmd, t, params: Params, z_velocity, schedule, config: Confi
     for k, odd in enumerate((True, False)):
         v_stance = sch.speed(schedule, t, 0 if odd else 1)
         obs = call(sensing, "observe", Observe(s, v_stance, z_velocity[k], odd, config))
-        extra = [call(d, "feedback", Feedback(t, odd, config)) for d in devices if d.has("feedback")]
+        extra = [call(d, "feedback", Feedback(t, odd, config))
+                 for d in devices if d.has("feedback")]
         u = controller.controls(obs, noms[k], gains, sum(extra[1:], extra[0]) if extra else None)
         landing = call(swing, "land", Land(u, t_stride, odd, config))
         u = landing.controls
@@ -196,7 +197,8 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                                     z.context, anchor, config))
 
     new = Carry(i=i + 1, t=t_end, s=s_next, p_good=p_good, states=states, last_J=J,
-                prev_t2=outs.second_half_time[1], fallen=carry.fallen, fall_stride=carry.fall_stride)
+                prev_t2=outs.second_half_time[1], fallen=carry.fallen,
+                fall_stride=carry.fall_stride)
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
     new = new._replace(i=i + 1, fallen=stop,
                        fall_stride=jnp.where(~carry.fallen & fell, i, carry.fall_stride))

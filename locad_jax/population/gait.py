@@ -87,19 +87,16 @@ def _schedule(v_belts, schedule):
 
 
 def _resolve(config: Config, schedule, params) -> Config:
-    """``config`` resolved for ``schedule`` and ``params`` (unless it already is): the gait
-    functions take constant schedules whose knot times are fixed, so a traced schedule
-    resolves by its knot times alone."""
+    """``config`` as it is when resolved, else resolved for ``schedule`` and ``params``. The
+    gait functions build constant schedules whose knot times are fixed
+    (:func:`constant_schedule`), so one built under a transform (times traced) resolves by
+    those times."""
     if config.segments is not None:
         return config
     times = schedule.t
-    if not is_concrete(times):
-        if times.shape != _CONSTANT_TIMES.shape:
-            raise ValueError("schedule: its knot times must be concrete to resolve the config; "
-                             "pass a resolved config (locad_jax.resolve)")
-        times = _CONSTANT_TIMES
-    concrete = sch.BeltSchedule(t=np.asarray(times), v=np.zeros(np.shape(times) + (2,)))
-    return resolve(config, concrete, params)
+    if not is_concrete(times) and times.shape == _CONSTANT_TIMES.shape:
+        schedule = sch.BeltSchedule(t=_CONSTANT_TIMES, v=np.zeros(_CONSTANT_TIMES.shape + (2,)))
+    return resolve(config, schedule, params)
 
 
 def stride_map(state, p, v_belts=None, params: Params = Params(), config: Config = Config(),

@@ -141,7 +141,7 @@ def _recall(state: MemoryState, inputs, params):
 def _update(state: MemoryState, inputs, params):
     cfg = inputs.config
     mem = form(state, inputs.used, inputs.i, inputs.p_good, inputs.J, inputs.p_default, params,
-               cfg.memory_derivative == "exact", relax=cfg.relax)
+               cfg.memory_derivative == "exact", inputs.anchor, cfg.relax)
     return mem._replace(c=sense_context(inputs.context, inputs.z_context, params)), ()
 
 

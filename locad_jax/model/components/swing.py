@@ -3,7 +3,7 @@
 The paper: "a point-mass foot, propelled forward with an initial impulse and
 the foot mass coasting forward passively until heel-strike". The release has
 no such dynamics (its foot mass ``m_f = 0.05`` only prices the swing,
-MODEL.md step 8); this component adds them so that a heavier foot changes the
+docs/MODEL.md, "One step", item 6); this component adds them so that a heavier foot changes the
 walker mechanically, and reduces exactly (bitwise) to the release's walker
 when both feet have the default mass.
 
@@ -34,7 +34,7 @@ angle where the foot lands, ``sin theta_e = D / 2``. A heavier foot
 (``r < 1``) takes a shorter step; a lighter one a longer step. The step is
 computed as ``theta_e = theta_cmd + (asin(D / 2) - asin(sin theta_cmd))``,
 which is bitwise ``theta_cmd`` when ``m = m_0`` (``1 - r = 0``). The swing
-cost (MODEL.md step 8) uses each foot's own mass: ``C1`` (mid-stance to heel
+cost (docs/MODEL.md, "One step") uses each foot's own mass: ``C1`` (mid-stance to heel
 strike) the swing foot's, ``C3`` (push-off to mid-stance) the stance leg's
 foot, which lifts off at push-off.
 

@@ -48,6 +48,8 @@ class Experiment(NamedTuple):
       records: per-stride records beyond the table's own that this
         experiment's columns need (their columns are declared with the records,
         :class:`~locad_jax.model.component.Record`).
+      imports: modules imported before it runs (a TOML file's ``imports``: the user's
+        own components); recorded in ``run.json``, so ``--from`` imports them too.
     """
 
     name: str
@@ -61,6 +63,7 @@ class Experiment(NamedTuple):
     config: dict = {}
     varied: dict = {}
     records: tuple = ()
+    imports: tuple = ()
 
     def params(self, **overrides) -> Params:
         """Default parameters with the protocol's settings (:func:`protocol_settings`),
@@ -152,15 +155,21 @@ class Experiment(NamedTuple):
                 "learning_rate_spread": self.learning_rate_spread, "config": _plain(self.config),
                 "varied": {k: v.text if hasattr(v, "kind") else list(v)
                            for k, v in self.varied.items()},
-                "records": list(self.records),
+                "records": list(self.records), "imports": list(self.imports),
                 "protocol": {"phases": [ph._asdict() for ph in p.phases], "ramp_s": p.ramp_s,
                              "leg_length": p.leg_length, "speeds_in": p.speeds_in,
                              "noise": None if p.noise is None else p.noise._asdict()}}
 
     @classmethod
     def from_dict(cls, d: dict) -> Experiment:
-        """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings)."""
+        """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings); its
+        ``imports`` are imported first (they register the components it uses)."""
+        import importlib
+
         import numpy as np
+
+        for name in d.get("imports", ()):
+            importlib.import_module(name)
 
         p = d["protocol"]
         protocol = pr.Protocol([pr.Phase(**ph) for ph in p["phases"]], float(p["ramp_s"]),
@@ -175,7 +184,7 @@ class Experiment(NamedTuple):
                   for k, v in d.get("varied", {}).items()}
         return cls(d["name"], d["alias"], d["figure"], d["description"], protocol,
                    int(d["n_strides"]), settings, float(d["learning_rate_spread"]), config,
-                   varied, tuple(d.get("records", ())))
+                   varied, tuple(d.get("records", ())), tuple(d.get("imports", ())))
 
     @property
     def tied(self) -> bool:

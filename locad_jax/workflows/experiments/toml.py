@@ -122,7 +122,7 @@ def load_toml(path) -> Experiment:
                      str(d.get("description", "")), protocol,
                      number(path, "strides", d["strides"], integer=True, minimum=1), settings,
                      number(path, "learning_rate_spread", d.get("learning_rate_spread", 0.0),
-                            minimum=0), config)
+                            minimum=0), config, imports=tuple(d.get("imports", ())))
     if not isinstance(d.get("vary", {}), dict):
         raise ValueError(f"{path}: vary: give a [vary] table of NAME = \"DIST\"")
     try:

@@ -3,7 +3,6 @@ the parameter tree, the delay device, the light import."""
 
 import doctest
 import importlib
-import os
 import subprocess
 import sys
 

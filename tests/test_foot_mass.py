@@ -19,8 +19,6 @@ from locad_jax.model import controller
 from locad_jax.workflows import experiments
 from locad_jax.workflows import measures
 from locad_jax.workflows import runner
-from locad_jax.model.components import sensing
-from locad_jax.model import stride as strides
 from locad_jax.model import constants as C
 from locad_jax.workflows import protocols as pr
 from locad_jax.model import schedule as sch

@@ -25,8 +25,7 @@ from locad_jax.population import gait as lj_gait
 from locad_jax.model.config import Config
 from locad_jax.model.hooks import Observe
 from locad_jax.model.params import Params, replace_params, validate_params
-from locad_jax import participant_keys, simulate
-from locad_jax.model.components import sensing
+from locad_jax import participant_keys
 from locad_jax.workflows.table import columns
 
 RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-realignment-50",

@@ -105,11 +105,6 @@ def with_vary(exp, items, overrides=None):
     return exp
 
 
-def with_components(exp, names):
-    """``exp`` with the components of ``--with NAME`` selected (each in its slot)."""
-    return exp.with_components(names) if names else exp
-
-
 def parse_theories(text) -> list:
     """``"a,b"`` to ``["a", "b"]`` (None: every registered theory); ValueError names
     ``--theories`` and the known theories."""

@@ -15,8 +15,7 @@ import shlex
 
 from .. import __version__
 from .arguments import (check_cluster, check_out, cluster_flags, default_out, parse_sets,
-                        parse_theories, population_args, positive, read_run, with_components,
-                        with_vary)
+                        parse_theories, population_args, positive, read_run, with_vary)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -75,7 +74,11 @@ def cmd_run(args):
         raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")
     else:
         positive(participants=args.participants, strides=args.strides)
-        exp = with_components(find(args.experiment), args.with_components)
+        exp = find(args.experiment)
+        try:
+            exp = exp.with_components(args.with_components or ())
+        except ValueError as err:
+            raise ValueError(f"--with: {err}") from None
         overrides = parse_sets(args.set)
         exp = with_vary(exp, args.vary, overrides)
         participants, seed, n_strides = population_args(args, exp)

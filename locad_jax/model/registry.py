@@ -12,7 +12,7 @@ parameter groups in :class:`~locad_jax.model.params.Params` and of
 import warnings
 from importlib import metadata
 
-from .component import SLOTS, Component
+from .component import Component
 from .components import BUILTIN
 
 ENTRY_POINTS = "locad_jax.components"
@@ -102,11 +102,6 @@ def owner(group: str) -> Component:
         if c.group == group:
             return c
     raise ValueError(f"no component has parameter group {group!r}")
-
-
-def slots() -> dict:
-    """The slots (:data:`locad_jax.model.component.SLOTS`)."""
-    return SLOTS
 
 
 for _c in BUILTIN:

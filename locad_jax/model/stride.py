@@ -85,6 +85,19 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, param
     )
 
 
+class _Hooks:
+    """Calls the components' hooks in one stride: keeps their states and, per component,
+    the outputs of each hook called (for its ``record`` hook)."""
+
+    def __init__(self, states: dict, params):
+        self.states, self.seen, self.params = dict(states), {}, params
+
+    def __call__(self, c, hook: str, inputs):
+        self.states[c.name], out = c.call(hook, self.states[c.name], inputs, self.params)
+        self.seen.setdefault(c.name, {})[hook] = out
+        return out
+
+
 def walk_stride(s, p_cmd, t, params: Params, z_velocity, schedule, config: Config, states: dict):
     """The walker's two steps of a stride with command ``p_cmd`` (8,), starting at time ``t``.
 
@@ -98,20 +111,19 @@ def walk_stride(s, p_cmd, t, params: Params, z_velocity, schedule, config: Confi
       ``states`` the components' states after the stride, ``seen`` ``{name: {hook:
       outputs}}`` of the per-step hooks (the even step's).
     """
-    states = dict(states)
-    seen = {}
+    call = _Hooks(states, params)
+    s, outs = _walk(call, s, p_cmd, t, params, z_velocity, schedule, config)
+    return s, outs, call.states, call.seen
+
+
+def _walk(call: _Hooks, s, p_cmd, t, params, z_velocity, schedule, config):
+    """:func:`walk_stride` with the hooks called through ``call``: ``(s_next, outs)``."""
     t_stride = t
     gains = params.gains * params.gain_scaling
     zero = jnp.zeros((), dtype=p_cmd.dtype)
     noms = (jnp.concatenate([p_cmd[0:3], jnp.stack([zero, zero])]), p_cmd[3:8])
     sensing, swing = config.one("sensing"), config.one("swing")
     devices = config.slot("device")
-
-    def call(c, hook, inputs):
-        states[c.name], out = c.call(hook, states[c.name], inputs, params)
-        seen.setdefault(c.name, {})[hook] = out
-        return out
-
     outs = []
     for k, odd in enumerate((True, False)):
         v_stance = sch.speed(schedule, t, 0 if odd else 1)
@@ -126,8 +138,7 @@ def walk_stride(s, p_cmd, t, params: Params, z_velocity, schedule, config: Confi
                            noms[k][3], config)
         t = o.t_midstance
         outs.append(o)
-    outs = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), *outs)
-    return s, outs, states, seen
+    return s, jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), *outs)
 
 
 def walk(s, p_try, t, params: Params, z_velocity, schedule, config: Config):
@@ -146,14 +157,8 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
            config: Config):
     """One stride. Returns ``(next carry, record dict)`` (records NaN once fallen)."""
     i = carry.i
-    states = dict(carry.states)
-    seen = {}
-
-    def call(c, hook, inputs):
-        states[c.name], out = c.call(hook, states[c.name], inputs, params)
-        seen.setdefault(c.name, {})[hook] = out
-        return out
-
+    call = _Hooks(carry.states, params)
+    states, seen = call.states, call.seen
     learner, memory = config.one("learner"), config.one("memory")
     # 1-2. Exploration and the learner's gradient step.
     xi = params.exploration * z.explore
@@ -172,11 +177,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     for c in config.slot("command"):
         p_cmd = call(c, "command", Command(p_cmd, p_try, carry.t, config)).p_cmd
     # 6. Walk one stride.
-    s_next, outs, walked, steps = walk_stride(carry.s, p_cmd, carry.t, params, z.velocity,
-                                              schedule, config, states)
-    states.update(walked)
-    for name, hooks in steps.items():
-        seen.setdefault(name, {}).update(hooks)
+    s_next, outs = _walk(call, carry.s, p_cmd, carry.t, params, z.velocity, schedule, config)
     t_end = outs.t_midstance[1]
     after = AfterStride(outs, carry.t, t_end, config)
     for c in config.slot("command") + config.slot("pacing"):

@@ -52,7 +52,7 @@ from ..population.differentiable import forward_gradients
 from ..population.inputs import check_run
 from ..population.simulation import simulate_population_traced
 from ..population.streams import participant_keys
-from . import writing
+from . import summary, writing
 from .experiments import Experiment, find
 from .measures import step_length_asymmetry
 
@@ -543,10 +543,6 @@ def record(res: FitResult) -> dict:
     """The content of ``fit.json``: per fitted parameter the group ``value``, its
     ``ci_low`` / ``ci_high`` and the ``participants``' values; the method, the
     interval's method, the experiment, strides, seed, loss, iterations, versions."""
-    import sys
-
-    import jax
-    import jaxlib
     import optax
 
     parts = res.participants
@@ -569,9 +565,7 @@ def record(res: FitResult) -> dict:
                                   "strides", "seed",
                                   "participants_model", "wall_s")},
         "wall_s": res.info["wall_s"], "version": __version__,
-        "versions": {"locad_jax": __version__, "jax": jax.__version__,
-                     "jaxlib": jaxlib.__version__, "optax": optax.__version__,
-                     "numpy": np.__version__, "python": sys.version.split()[0]},
+        "versions": {**summary.versions(), "optax": optax.__version__},
     }
 
 

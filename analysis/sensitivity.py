@@ -1,9 +1,13 @@
 """Sensitivity figures of a sweep: measures against each swept parameter.
 
 Per grid point and participant: final step length asymmetry (last 50
-strides of adaptation), after-effect (first 8 strides tied again minus
-baseline), energy reduction during adaptation (first minus last energy
-rate, as a fraction of the first) and whether the walker fell.
+strides of the perturbation), after-effect (first 8 strides of the post
+stretch minus the baseline's last 50), energy reduction during the
+perturbation (first minus last energy rate, as a fraction of the first) and
+whether the walker fell. Baseline, perturbation and post are found by belt
+speed, as ``locad compare`` finds them
+(:func:`locad_jax.workflows.compare.stretches`: the first three stretches of
+unchanged belt speeds); phase labels only name them.
 """
 
 import os
@@ -18,15 +22,39 @@ from .measures import stride_window
 SLA = "step_length_asymmetry"
 
 
-def point_measures(df: pd.DataFrame, adapt="adaptation", post="post-adaptation",
+ROLES = ("baseline", "perturbation", "post")
+
+
+def stretch_roles(df: pd.DataFrame, protocol) -> tuple:
+    """``(roles, names)``: each row's stretch (:data:`ROLES`, "" for none) by its
+    ``time_s``, and ``{role: the stretch's phase label}``."""
+    from locad_jax.model import constants as C
+    from locad_jax.workflows.compare import stretches
+
+    tu = C.time_unit(protocol.leg_length)
+    roles = pd.Series("", index=df.index, dtype=object)
+    names = {}
+    for role, st in zip(ROLES, stretches(protocol)):
+        roles[(df.time_s >= st.t_start * tu) & (df.time_s < st.t_end * tu)] = role
+        names[role] = st.label or role
+    return roles, names
+
+
+def point_measures(df: pd.DataFrame, protocol=None, adapt="adaptation", post="post-adaptation",
                    base="baseline") -> pd.DataFrame:
     """One row per (point, participant) with the measures above and the grid columns.
 
     Windows are counted in strides (any ``record_every``): final asymmetry
-    over the last 50 strides of ``adapt``; after-effect, the first 8 strides
-    of ``post`` minus the last 50 of ``base``; energy reduction, the first 5
-    against the last 50 strides of ``adapt``.
+    over the last 50 strides of the perturbation; after-effect, the first 8
+    strides of the post stretch minus the last 50 of the baseline; energy
+    reduction, the first 5 against the last 50 strides of the perturbation.
+    With the sweep's ``protocol`` the stretches are found by belt speed
+    (:func:`stretch_roles`); without one (a table alone), by the phase labels
+    ``adapt``, ``post``, ``base``.
     """
+    if protocol is not None:
+        df = df.assign(phase=stretch_roles(df, protocol)[0])
+        base, adapt, post = ROLES
     grid = [c for c in df.columns[1:df.columns.get_loc("participant")]]
     out = []
     for (point, part), g in df.groupby(["point", "participant"], sort=True):
@@ -46,12 +74,12 @@ def point_measures(df: pd.DataFrame, adapt="adaptation", post="post-adaptation",
 
 _MEASURES = {   # column: (axis label, what makes it undefined)
     "final_asymmetry": ("final step length asymmetry\n(last 50 strides of {adapt}, non-dim)",
-                        "no '{adapt}' phase"),
+                        "no {adapt} stretch"),
     "after_effect": ("after-effect, step length asymmetry\n(first 8 strides of {post} - "
-                     "last 50 of {base}, non-dim)", "no '{post}' or '{base}' phase"),
+                     "last 50 of {base}, non-dim)", "no {post} or {base} stretch"),
     "energy_reduction": ("energy reduction during {adapt}\n(first 5 - last 50 strides, "
                          "fraction of the first)",
-                         "no '{adapt}' phase"),
+                         "no {adapt} stretch"),
 }
 
 
@@ -72,21 +100,25 @@ def _x_axis(ax, vals):
     ax.minorticks_off()
 
 
-def figures(df: pd.DataFrame, out: str, title: str = "sweep", adapt="adaptation",
-            post="post-adaptation", base="baseline") -> list:
+def figures(df: pd.DataFrame, out: str, title: str = "sweep", protocol=None,
+            adapt="adaptation", post="post-adaptation", base="baseline") -> list:
     """Write one PNG per swept parameter into ``out``; returns their paths.
 
     Medians and interquartile bands over participants of each measure (panels
-    say so where a measure is undefined for the experiment's phases) and the
-    fall rate, against the parameter.
+    say so where a measure is undefined for the experiment's protocol) and the
+    fall rate, against the parameter. Stretches as :func:`point_measures`.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = dict(adapt=adapt, post=post, base=base)
-    m = point_measures(df, adapt, post, base)
+    names = {k: repr(v) for k, v in dict(adapt=adapt, post=post, base=base).items()}
+    if protocol is not None:
+        found = stretch_roles(df.iloc[:0], protocol)[1]
+        names = {k: f"the {role} ({found[role]!r})" if role in found else f"the {role}"
+                 for k, role in zip(("base", "adapt", "post"), ROLES)}
+    m = point_measures(df, protocol, adapt, post, base)
     grid = [c for c in m.columns if c not in ("point", "participant", "fallen", *_MEASURES)]
     paths = []
     for x in grid:

@@ -76,7 +76,7 @@ def _set_cpu_scheduler_flag() -> None:
 
 _set_cpu_scheduler_flag()
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 #: Public name -> module defining it (None: the module itself, imported as the name).
 _PUBLIC = {

@@ -12,12 +12,18 @@ jax.config.update("jax_numpy_rank_promotion", "raise")   # strict numerics
 from locad_jax.tools import reference  # noqa: E402
 
 
+#: The one line a golden test fails with when the golden data is missing.
+MISSING_REFERENCE = ("golden data (the release's outputs) not found at {!r}: set "
+                     "LOCAD_REFERENCE_DIR to the folder holding onestep.csv (README, Tests)")
+
+
 @pytest.fixture(scope="session")
 def ref_dir():
-    """The golden data; missing data is an error, never a skip."""
+    """The golden data; missing data fails each golden test with one line (never a skip),
+    and the rest of the suite runs."""
     d = reference.reference_dir()
     if not os.path.isfile(os.path.join(d, "onestep.csv")):
-        raise FileNotFoundError(f"reference data not found at {d!r}: set LOCAD_REFERENCE_DIR")
+        pytest.fail(MISSING_REFERENCE.format(d), pytrace=False)
     return d
 
 
@@ -39,3 +45,15 @@ def _release_compiled_programs():
     yield
     jax.clear_caches()
     gc.collect()
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Fail the test if anything is simulated (the input must be checked first)."""
+    from locad_jax.workflows import runner
+
+    def fail(*a, **k):
+        raise AssertionError("simulated before checking the input")
+
+    monkeypatch.setattr(runner, "run", fail)
+    monkeypatch.setattr(runner, "run_population", fail)

@@ -42,7 +42,7 @@ def test_locad_run_rejects_bad_settings(capsys):
 def test_experiments_listing(capsys):
     cli.main(["experiments"])
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == len(ex.REGISTRY)
+    assert len(lines) == len(ex.REGISTRY) + 2   # and the two groups' headings
     assert sum(1 for e in ex.REGISTRY.values() if e.alias) == 45   # the release's run types
     assert any("figure7aAbruptNoisy" in line for line in lines)
 

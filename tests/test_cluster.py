@@ -29,7 +29,7 @@ name = "tiny-tied"
 strides = 24
 [[phase]]
 seconds = 600
-v1 = -0.35
+v1 = 0.35
 """
 SPEC = """
 experiment = "tiny.toml"

@@ -21,16 +21,16 @@ description = "short split belt for the compare tests"
 strides = 300
 [[phase]]
 seconds = 60
-v1 = -0.375
+v1 = 0.375
 label = "baseline"
 [[phase]]
 seconds = 120
-v1 = -0.5
-v2 = -0.25
+v1 = 0.5
+v2 = 0.25
 label = "adaptation"
 [[phase]]
 seconds = 100
-v1 = -0.375
+v1 = 0.375
 label = "post-adaptation"
 """
 

@@ -48,6 +48,9 @@ def test_cli_page_names_every_command_and_option():
         for action in p._actions:
             for flag in action.option_strings:
                 assert flag in page, f"locad {name} {flag}"
+    from locad_jax.cli import reference
+
+    assert page == reference.page(), "regenerate: python -m locad_jax.cli.reference docs/CLI.md"
 
 
 #: The modules of the API reference (docs/api.md).

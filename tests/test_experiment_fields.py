@@ -33,7 +33,7 @@ def test_to_dict_round_trip_keeps_config_varied_and_records():
 
 
 def test_toml_config_table_is_validated(tmp_path):
-    body = 'name = "x"\nstrides = 5\n[config]\nobjective = "{}"\n[[phase]]\nseconds = 5\nv1 = -0.4\n'
+    body = 'name = "x"\nstrides = 5\n[config]\nobjective = "{}"\n[[phase]]\nseconds = 5\nv1 = 0.4\n'
     (tmp_path / "ok.toml").write_text(body.format("energy"))
     assert ex.load_toml(tmp_path / "ok.toml").config == {"objective": "energy"}
     (tmp_path / "bad.toml").write_text(body.format("nope"))

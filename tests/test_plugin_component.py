@@ -49,7 +49,7 @@ devices = ["constant_torque"]
 constant_torque = {{ magnitude = 0.02, start_time = {ON} }}
 [[phase]]
 seconds = 60
-v1 = -0.35
+v1 = 0.35
 """
 
 

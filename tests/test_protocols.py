@@ -128,15 +128,15 @@ def test_noisy_recipe(release, alias):
 def test_toml_experiment(tmp_path):
     f = tmp_path / "mine.toml"
     f.write_text('name = "mine"\nstrides = 60\nspeeds_in = "m/s"\n[settings]\n'
-                 'learning_rate = 2e-4\n[[phase]]\nseconds = 30\nv1 = -1.1\n'
-                 '[[phase]]\nminutes = 1\nv1 = -1.5\nv2 = -0.75\nlabel = "split"\n')
+                 'learning_rate = 2e-4\n[[phase]]\nseconds = 30\nv1 = 1.1\n'
+                 '[[phase]]\nminutes = 1\nv1 = 1.5\nv2 = 0.75\nlabel = "split"\n')
     e = ex.load_toml(f)
     assert e.params().learning_rate == 2e-4
     k = e.protocol.knots()
     np.testing.assert_allclose(k[:, 0] * C.time_unit(), [0, 30, 40, 100])
     np.testing.assert_allclose(k[-1, 1:] * C.speed_unit(), [-1.5, -0.75])
     f.write_text('name = "bad"\nstrides = 10\n[settings]\nlearnin_rate = 1\n[[phase]]\n'
-                 'seconds = 1\nv1 = -1\n')
+                 'seconds = 1\nv1 = 0.35\n')
     with pytest.raises(ValueError, match="learnin_rate"):
         ex.load_toml(f)
 

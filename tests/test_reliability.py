@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from cli_checks import one_line_error
 
 import locad_jax as lj
 from locad_jax import cli
@@ -34,16 +35,16 @@ strides = 80
 learning_rate = 2e-4
 [[phase]]
 seconds = 12
-v1 = -0.375
+v1 = 0.375
 label = "baseline"
 [[phase]]
 seconds = 40
-v1 = -0.5
-v2 = -0.25
+v1 = 0.5
+v2 = 0.25
 label = "adaptation"
 [[phase]]
 seconds = 30
-v1 = -0.375
+v1 = 0.375
 label = "post-adaptation"
 """
 
@@ -62,13 +63,6 @@ def short_run(short, tmp_path_factory):
     return out
 
 
-def _one_line_error(capsys, *needles):
-    err = capsys.readouterr().err
-    assert err.startswith("locad: error: ") and err.count("\n") == 1, err
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in err, (n, err)
-    return err
 
 
 # --- 1, 2: data after a fall, falls visible ----------------------------------
@@ -76,7 +70,7 @@ def _one_line_error(capsys, *needles):
 def test_rows_after_a_fall_are_nan_and_labelled_fallen(short, tmp_path, capsys):
     out = tmp_path / "fall"
     assert cli.main(["run", str(short), "--participants", "2", "--set", "gain_scaling=0",
-                     "--out", str(out), "--quiet"]) == 0
+                     "--out", str(out), "--quiet"]) == 3   # every participant fell
     text = capsys.readouterr().out
     df = pd.read_parquet(out / "strides.parquet")
     fall = df[df.fallen].groupby("participant").stride.min()
@@ -89,7 +83,7 @@ def test_rows_after_a_fall_are_nan_and_labelled_fallen(short, tmp_path, capsys):
         other = [c for c in df.columns if c not in ("participant", "stride", "fallen", "phase")]
         assert after[other].isna().all().all(), after[other].notna().sum()
         assert before.metabolic_rate_calorimetry.notna().all()
-    assert f"falls: 2 of 2 (participant 0 at stride {fall[0]}, participant 1" in text
+    assert "falls: 2 of 2" in text and f"fall: participant 0 at stride {fall[0]} (t = " in text
     assert "survivors" in text
     run = json.loads((out / "run.json").read_text())
     assert run["fall_strides"] == {str(j): int(s) for j, s in fall.items()}
@@ -151,15 +145,6 @@ def test_noisy_belts_are_plotted_as_the_population_spread(monkeypatch):
 
 # --- 3, 4, 5: bad input -------------------------------------------------------
 
-@pytest.fixture
-def no_simulation(monkeypatch):
-    def fail(*a, **k):
-        raise AssertionError("simulated before checking the input")
-
-    monkeypatch.setattr(runner, "run", fail)
-    monkeypatch.setattr(runner, "run_population", fail)
-
-
 @pytest.mark.parametrize("argv, needle", [
     (["run", "classic-split-belt", "--strides", "0"], "--strides=0"),
     (["run", "classic-split-belt", "--participants", "0"], "--participants=0"),
@@ -171,7 +156,7 @@ def test_zero_and_negative_counts_rejected(argv, needle, tmp_path, capsys, no_si
     monkeypatch.chdir(ROOT)
     out = tmp_path / "out"
     assert cli.main(argv + ["--out", str(out)]) == 2
-    _one_line_error(capsys, needle)
+    one_line_error(capsys, needle)
     assert not out.exists()
     with pytest.raises(ValueError, match="chunk_rows"):
         sweep.run_sweep(os.path.join(ROOT, "sweeps", "learning_rate.toml"), str(out), False, 0)
@@ -186,7 +171,7 @@ def test_output_location_checked_before_simulating(tmp_path, capsys, no_simulati
                                                                  "learning_rate.toml")],
                      ["report"]):
             assert cli.main(argv + ["--out", str(out), "--quiet"]) == 2
-            _one_line_error(capsys, str(out), "file, not a folder")
+            one_line_error(capsys, str(out), "file, not a folder")
     assert f.read_text() == "x"
 
 
@@ -194,13 +179,13 @@ def test_output_location_checked_before_simulating(tmp_path, capsys, no_simulati
     (None, ["No such file"]),
     ('name = "x"\nstrides = 10\n[[phase]\n', ["TOML syntax error"]),
     ('name = "x"\nstrides = 10\n[[phase]]\nseconds = 60\n', ["phase 1", "'v1'"]),
-    ('name = "x"\nstrides = 10\n[[phase]]\nseconds = "sixty"\nv1 = -0.35\n',
+    ('name = "x"\nstrides = 10\n[[phase]]\nseconds = "sixty"\nv1 = 0.35\n',
      ["phase 1 seconds", "'sixty'"]),
-    ('name = "x"\nstrides = 10\n[settings]\nlearnin_rate = 1\n[[phase]]\nseconds = 6\nv1 = -0.35\n',
+    ('name = "x"\nstrides = 10\n[settings]\nlearnin_rate = 1\n[[phase]]\nseconds = 6\nv1 = 0.35\n',
      ["[settings]", "learnin_rate"]),
-    ('name = "x"\nstrides = 10\n[settings]\nmemory_rate = 3\n[[phase]]\nseconds = 6\nv1 = -0.35\n',
+    ('name = "x"\nstrides = 10\n[settings]\nmemory_rate = 3\n[[phase]]\nseconds = 6\nv1 = 0.35\n',
      ["[settings]", "memory_rate", "[0.0, 1.0]"]),
-    ('name = "x"\nstrides = 0\n[[phase]]\nseconds = 6\nv1 = -0.35\n', ["strides = 0"]),
+    ('name = "x"\nstrides = 0\n[[phase]]\nseconds = 6\nv1 = 0.35\n', ["strides = 0"]),
 ])
 def test_toml_errors_are_one_line_naming_file_and_field(text, needles, tmp_path, capsys,
                                                         no_simulation):
@@ -208,7 +193,7 @@ def test_toml_errors_are_one_line_naming_file_and_field(text, needles, tmp_path,
     if text is not None:
         p.write_text(text)
     assert cli.main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
-    _one_line_error(capsys, str(p), *needles)
+    one_line_error(capsys, str(p), *needles)
     assert not (tmp_path / "out").exists()
 
 
@@ -224,7 +209,7 @@ def test_bad_sweep_spec_leaves_no_folder(grid, needles, tmp_path, capsys, no_sim
     p.write_text(f'experiment = "classic-split-belt"\n[grid]\n{grid}\n')
     out = tmp_path / "out"
     assert cli.main(["sweep", str(p), "--out", str(out)]) == 2
-    _one_line_error(capsys, str(p), *needles)
+    one_line_error(capsys, str(p), *needles)
     assert not out.exists()
 
 
@@ -365,7 +350,7 @@ def test_from_run_json_reproduces_the_table_bitwise(builtin, short, tmp_path, ca
     assert (a / "strides.parquet").read_bytes() == (b / "strides.parquet").read_bytes()
     capsys.readouterr()
     assert cli.main(["run", "--from", str(a / "run.json"), "--seed", "1"]) == 2
-    _one_line_error(capsys, "--seed")
+    one_line_error(capsys, "--seed")
 
 
 def test_experiment_round_trips_through_json():

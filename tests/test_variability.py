@@ -176,7 +176,7 @@ strides = 5
 learning_rate = "lognormal:0.25"
 [[phase]]
 seconds = 60
-v1 = -1.1
+v1 = 0.35
 """
 
 

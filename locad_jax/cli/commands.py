@@ -12,10 +12,17 @@ import contextlib
 import json
 import os
 import shlex
+import sys
 
 from .. import __version__
-from .arguments import (check_cluster, check_out, cluster_flags, default_out, parse_sets,
-                        parse_theories, population_args, positive, read_run, with_vary)
+from .arguments import (check_cluster, check_memory, check_out, check_seed, cluster_flags,
+                        default_out, parse_bounds, parse_sets, parse_theories, population_args,
+                        positive,
+                        read_run, with_vary)
+
+
+#: Exit status of ``locad run`` when every participant fell (its files are still written).
+EXIT_ALL_FELL = 3
 
 
 class Interrupted(KeyboardInterrupt):
@@ -43,13 +50,40 @@ def compile_cache(args) -> str | None:
 def start(args, name: str) -> tuple:
     """The prologue after a command's own checks: ``(out, compile cache folder)``; the
     output folder (``--out`` or ``runs/NAME-<timestamp>``) is checked, JAX set up."""
-    out = args.out or default_out(name)
+    out = default_out(name) if args.out is None else args.out
     check_out(out)
     return out, compile_cache(args)
 
 
+@contextlib.contextmanager
+def writing_results(out: str):
+    """Ctrl-C while the results are written waits until they are (a second Ctrl-C
+    stops at once); then one line says so."""
+    import signal
+
+    asked = []
+
+    def handler(signum, frame):
+        if asked:
+            raise Interrupted(f"while writing the results; {out} may lack some files")
+        asked.append(True)
+        print("locad: writing the results first (Ctrl-C again to stop now)", file=sys.stderr)
+
+    try:
+        old = signal.signal(signal.SIGINT, handler)
+    except ValueError:   # not the main thread: nothing to defer
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if asked:
+        raise Interrupted(f"after the simulation; every file was written to {out}")
+
+
 def cmd_run(args):
-    from ..workflows.experiments import Experiment, find
+    from ..workflows.experiments import find
 
     if args.from_run:
         given = [f for f, v in (("EXPERIMENT", args.experiment), ("--set", args.set),
@@ -57,23 +91,14 @@ def cmd_run(args):
                                 ("--strides", args.strides), ("--vary", args.vary),
                                 ("--with", args.with_components)) if v is not None]
         if given:
-            raise ValueError(f"--from: {given[0]} comes from the file; give only --out or --quiet")
-        rec = read_run(args.from_run)
-        try:
-            exp = Experiment.from_dict(rec["experiment_spec"])
-            overrides = {k: v if isinstance(v, list) else float(v)
-                         for k, v in rec["overrides"].items()}
-        except ImportError as err:
-            raise ValueError(f"--from {args.from_run}: the experiment imports {err.name!r}, "
-                             "which cannot be imported (put its folder on PYTHONPATH)") from None
-        except (KeyError, TypeError, AttributeError) as err:
-            raise ValueError(f"--from {args.from_run}: experiment_spec or overrides is "
-                             f"malformed ({type(err).__name__}: {err})") from None
-        participants, seed, n_strides = rec["participants"], rec["seed"], rec["strides"]
+            raise ValueError(f"--from: {given[0]} comes from the file; give only --out, "
+                             "--quiet, --devices, --max-memory or --no-compile-cache")
+        exp, overrides, participants, seed, n_strides = read_run(args.from_run)
     elif args.experiment is None:
         raise ValueError("give an EXPERIMENT (see `locad experiments`) or --from RUN.json")
     else:
         positive(participants=args.participants, strides=args.strides)
+        check_seed(args.seed)
         exp = find(args.experiment)
         try:
             exp = exp.with_components(args.with_components or ())
@@ -87,6 +112,8 @@ def cmd_run(args):
 
     validate_params(exp.params(**overrides))
     check_selected(Config(**exp.config), exp.params(**overrides))
+    check_memory(args.max_memory, participants, n_strides,
+                 f"--participants {participants} x --strides {n_strides}")
     out, _ = start(args, exp.name)
     from ..workflows import plots, runner, summary, writing
     from ..workflows.table import column_metadata
@@ -95,19 +122,24 @@ def cmd_run(args):
         res = runner.run(exp, participants, seed, n_strides, overrides, progress=not args.quiet)
     except KeyboardInterrupt:
         raise Interrupted("during the simulation; no files were written") from None
-    df = res.table(exp.protocol)
-    writing.write_parquet(df, os.path.join(out, "strides.parquet"),
-                          column_metadata(df.columns, exp.varied_names))
-    fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
-    writing.write_json(summary.run_record(["locad", *args.argv], exp, overrides, res, seed,
-                                          participants, n_strides),
-                       os.path.join(out, "run.json"))
+    with writing_results(out):
+        df = res.table(exp.protocol)
+        writing.write_parquet(df, os.path.join(out, "strides.parquet"),
+                              column_metadata(df.columns, exp.varied_names))
+        fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
+        record = summary.run_record(["locad", *args.argv], exp, overrides, res, seed,
+                                    participants, n_strides)
+        writing.write_json(record, os.path.join(out, "run.json"))
     print(summary.summary(exp, df, res.wall_s, participants, n_strides, res.fallen,
-                          res.fall_stride))
+                          res.fall_stride, record["fall_details"], record["warnings"]))
     print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")
+    if res.fallen.all():
+        print(f"locad: every participant fell (exit {EXIT_ALL_FELL})", file=sys.stderr)
+        return EXIT_ALL_FELL
 
 
 def cmd_report(args):
+    check_seed(args.seed)
     if args.participants < 3:
         raise ValueError(f"--participants={args.participants}: a t-test needs at least 3 per group")
     out, _ = start(args, "report")
@@ -165,11 +197,15 @@ def cmd_claims(args):
 
 def cmd_compare(args):
     positive(participants=args.participants, strides=args.strides)
+    check_seed(args.seed)
     from ..workflows.experiments import find
 
     names = parse_theories(args.theories)
     exp = find(args.experiment)
     participants, seed, n_strides = population_args(args, exp)
+    check_memory(args.max_memory, participants * len(names), n_strides,
+                 f"--participants {participants} x {len(names)} theories x --strides "
+                 f"{n_strides}")
     out, _ = start(args, f"compare-{exp.name}")
     from ..workflows import compare
 
@@ -202,7 +238,8 @@ def _sweep_options(args, cache):
 
 
 def cmd_sweep(args):
-    positive(chunk_rows=args.chunk_rows)
+    positive(chunk_rows=args.chunk_rows, participants=args.participants, strides=args.strides)
+    check_seed(args.seed)
     check_cluster(args)
     from .. import sweeps
     from ..workflows import sweep
@@ -210,9 +247,10 @@ def cmd_sweep(args):
 
     args.spec = sweeps.path(args.spec)
     vary = {k: text(d) for k, d in parse_items(args.vary).items()}   # plain data in the spec
-    spec = sweep.load_spec(args.spec, vary)
+    population = {"participants": args.participants, "seed": args.seed, "strides": args.strides}
+    spec = sweep.load_spec(args.spec, vary, population)
     name = spec.get("name") or os.path.splitext(os.path.basename(args.spec))[0].replace("_", "-")
-    out = args.out or os.path.join("runs", f"sweep-{name}")
+    out = os.path.join("runs", f"sweep-{name}") if args.out is None else args.out
     check_out(out)
     cache = compile_cache(args)
     from ..analysis import sensitivity
@@ -221,7 +259,7 @@ def cmd_sweep(args):
         with _sweep_options(args, cache) as options:
             sweep.run_sweep(args.spec, os.path.abspath(out) if options else out,
                             progress=not args.quiet, chunk_rows=args.chunk_rows, vary=vary,
-                            **options)
+                            population=population, **options)
     except KeyboardInterrupt:
         man = os.path.join(out, "manifest.json")
         done, total = 0, "?"
@@ -231,18 +269,22 @@ def cmd_sweep(args):
             done, total = len(m["chunks"]), m["n_chunks"]
         cmd = ["locad", "sweep", args.spec, "--out", out]
         cmd += [a for v in args.vary or [] for a in ("--vary", v)]
-        if args.chunk_rows:
-            cmd += ["--chunk-rows", str(args.chunk_rows)]
+        for flag, v in (("--participants", args.participants), ("--seed", args.seed),
+                        ("--strides", args.strides), ("--chunk-rows", args.chunk_rows)):
+            if v is not None:
+                cmd += [flag, str(v)]
         cmd += cluster_flags(args)
         raise Interrupted(f"{done} of {total} chunks done in {out}; resume with: "
                           f"{shlex.join(cmd)}") from None
     df = sweep.load(out)
-    figs = sensitivity.figures(df, out, title=f"sweep {name} ({spec['experiment']})")
+    protocol = sweep.spec_experiment(spec, os.path.dirname(os.path.abspath(args.spec))).protocol
+    figs = sensitivity.figures(df, out, title=f"sweep {name} ({spec['experiment']})",
+                               protocol=protocol)
     falls = df.groupby(["point", "participant"]).fallen.any()
     print(f"sweep {name}: {len(spec['points'])} points x {spec['participants']} participants, "
           f"falls: {int(falls.sum())} of {len(falls)}")
-    print(f"wrote {out}/strides/ (Parquet dataset), manifest.json, "
-          + ", ".join(os.path.basename(f) for f in figs))
+    print(f"wrote {out}/" + ", ".join(["strides/ (Parquet dataset)", "manifest.json"]
+                                      + [os.path.basename(f) for f in figs]))
 
 
 def cmd_fit(args):
@@ -252,7 +294,12 @@ def cmd_fit(args):
     from ..workflows.experiments import find
 
     names = [n.strip() for n in args.fit.split(",")]
-    fitting.transforms(names)
+    start_values = parse_sets(args.start, flag="--start")
+    bounds = parse_bounds(args.bounds)
+    fitting.transforms(names, bounds)
+    unknown = sorted(set(start_values) - set(names))
+    if unknown:
+        raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
     exp = find(args.experiment)
     observed = fitting.load_observed(args.observed)
     out, _ = start(args, f"fit-{exp.name}")
@@ -260,7 +307,8 @@ def cmd_fit(args):
     try:
         res = fitting.fit(observed, exp, names, n_strides=args.strides, seed=args.seed,
                           participants_model=args.participants_model, starts=args.starts,
-                          iterations=args.iterations, progress=not args.quiet)
+                          iterations=args.iterations, start_values=start_values or None,
+                          bounds=bounds or None, progress=not args.quiet)
     except KeyboardInterrupt:
         raise Interrupted("during the fit; no files were written") from None
     paths = fitting.write(res, out, {"command": ["locad", *args.argv],
@@ -273,6 +321,8 @@ def cmd_fit(args):
         print(f"  {n}: group {res.values[n]:.4g} (95% CI {lo:.4g} .. {hi:.4g}), "
               f"participants {', '.join(f'{v:.3g}' for v in res.participants[n])}")
     print(f"  group loss {res.loss:.3g}, converged: {res.converged}")
+    for w in res.info["warnings"]:
+        print(f"  warning: {w}")
     print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
 
 
@@ -296,5 +346,46 @@ def cmd_components(args):
 def cmd_experiments(args):
     from ..workflows import experiments
 
-    for e in experiments.REGISTRY.values():
-        print(f"{e.name:32s} {e.figure:20s} {e.description}" + (f"  [{e.alias}]" if e.alias else ""))
+    release = [e for e in experiments.REGISTRY.values() if e.alias]
+    beyond = [e for e in experiments.REGISTRY.values() if not e.alias]
+    for title, group in ((f"The release's {len(release)} run types (release name in brackets):",
+                          release),
+                         (f"Beyond the release ({len(beyond)}: the paper's other experiments "
+                          "and follow-ups):", beyond)):
+        print(title)
+        for e in group:
+            print(f"  {e.name:32s} {experiments.paper_figure(e.figure):16s} {e.description}"
+                  + (f"  [{e.alias}]" if e.alias else ""))
+
+
+def _doc_experiments():
+    from ..workflows.experiments import formats
+
+    return formats.EXPERIMENT_FORMAT
+
+
+def _doc_sweeps():
+    from ..workflows.experiments import formats
+
+    return formats.SWEEP_FORMAT
+
+
+def _doc_columns():
+    from ..workflows.table import columns_markdown
+
+    return columns_markdown()
+
+
+def _doc_theories():
+    from ..workflows.compare import columns_markdown
+
+    return columns_markdown()
+
+
+#: ``locad docs PAGE``: the pages an installed copy can print.
+DOC_PAGES = {"experiments": _doc_experiments, "sweeps": _doc_sweeps, "columns": _doc_columns,
+             "theories": _doc_theories}
+
+
+def cmd_docs(args):
+    print(DOC_PAGES[args.page](), end="")

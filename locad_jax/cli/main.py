@@ -2,6 +2,7 @@
 :mod:`locad_jax.cli.commands`."""
 
 import argparse
+import os
 import sys
 
 from .. import __version__
@@ -31,11 +32,25 @@ def cluster_options(p) -> None:
                    "cluster of N worker processes (one thread each)")
 
 
-def population_options(p, size: str) -> None:
-    p.add_argument("--participants", type=int, help=f"{size} (default: {DEFAULT_PARTICIPANTS})")
-    p.add_argument("--seed", type=int, help="seed of the participants' noise (default: 0)")
-    p.add_argument("--strides", type=int, help="strides to simulate (default: the "
+def population_options(p, size: str, sweep: bool = False) -> None:
+    """``--participants``, ``--seed``, ``--strides`` (a sweep's default to its spec's),
+    and ``--max-memory`` for a run."""
+    spec = "the spec's, else " if sweep else ""
+    p.add_argument("--participants", type=int,
+                   help=f"{size} (default: {spec}{DEFAULT_PARTICIPANTS})")
+    p.add_argument("--seed", type=int, help=f"seed of the participants' noise, 0 to 2^63 - 1 "
+                                            f"(default: {spec}0)")
+    p.add_argument("--strides", type=int, help=f"strides to simulate (default: {spec}the "
                                                "experiment's)")
+    if not sweep:
+        p.add_argument("--max-memory", metavar="SIZE", help="refuse to start a run estimated "
+                       "to need more memory than SIZE (e.g. 8GB; default: 90%% of the memory "
+                       "this machine has available)")
+
+
+#: Where the formats are described, in every installed copy (`locad docs PAGE`).
+FORMATS = ("file formats: `locad docs experiments` (TOML experiments), `locad docs sweeps` "
+           "(sweep specs), `locad docs columns` (the table's columns)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -60,15 +75,19 @@ def parser() -> argparse.ArgumentParser:
     command("experiments", commands.cmd_experiments, "list the experiments")
     command("params", commands.cmd_params, "list the parameters (--set NAME=VALUE, sweeps): "
             "defaults, ranges, shapes, units")
+    d = command("docs", commands.cmd_docs, "print a reference page: the file formats, the "
+                "table's columns, the theories (the same text as the project's documentation)")
+    d.add_argument("page", choices=commands.DOC_PAGES, help="the page")
     command("components", commands.cmd_components, "list the model's components by slot "
             "(select one with --with NAME or an experiment's [config])")
     r = command("run", commands.cmd_run, "simulate an experiment for a population",
-                parents=[jax_opts])
+                parents=[jax_opts], epilog=FORMATS)
     r.add_argument("experiment", nargs="?", help="a name or release alias (see `locad "
                    "experiments`) or a .toml file")
     r.add_argument("--from", dest="from_run", metavar="RUN.json",
-                   help="rerun the run recorded in a run.json (same experiment, settings, "
-                        "seed, participants and strides: the same table, bitwise)")
+                   help="rerun the run recorded in a run.json from its experiment_spec, "
+                        "overrides, seed, participants and strides (the same table, bitwise); "
+                        "its other fields record what ran, and an edit to them is an error")
     population_options(r, "population size")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change a parameter (e.g. learning_rate=2e-4); repeatable; the "
@@ -80,9 +99,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default: runs/<experiment>-<timestamp>)")
     r.add_argument("--vary", action="append", metavar="NAME=DIST", help=VARY_HELP)
     sw = command("sweep", commands.cmd_sweep, "run (or resume) a parameter sweep from a TOML spec",
-                 parents=[jax_opts])
+                 parents=[jax_opts], epilog=FORMATS)
     sw.add_argument("spec", help="a shipped sweep by name (feedback-gains, learning-rate, "
                     "memory-rate, sensory-noise) or a TOML spec file")
+    population_options(sw, "participants per point", sweep=True)
     sw.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
     sw.add_argument("--chunk-rows", type=int, help="rows (point x participant) per chunk "
                     "(default: from the spec's memory budget); the numbers do not depend on it")
@@ -100,7 +120,7 @@ def parser() -> argparse.ArgumentParser:
     cl = command("claims", commands.cmd_claims, "claims atlas: every Table S1 and phenomena claim over "
                  "a grid of settings (claims.csv, a heat map per claim)", parents=[jax_opts])
     cl.add_argument("--grid", default="claims-coarse", help="a grid spec (TOML) or a shipped "
-                    "one by name (sweeps/claims/claims_coarse.toml: 8 points, 8 participants)")
+                    "one by name (claims-coarse: 8 points, 8 participants)")
     cl.add_argument("--out", help="output folder (default: runs/claims-<timestamp>)")
     cl.add_argument("--participants", type=int, help="participants per group and point "
                     "(default: the grid spec's)")
@@ -118,7 +138,7 @@ def parser() -> argparse.ArgumentParser:
                     "a .toml file")
     population_options(cp, "population size per theory")
     cp.add_argument("--theories", metavar="A,B", help="comma-separated theory names (default: "
-                    "all registered; docs/COMPARE.md lists them)")
+                    "all registered; `locad docs theories` lists them)")
     cp.add_argument("--out", help="output folder (default: runs/compare-<experiment>-"
                                   "<timestamp>)")
     ft = command("fit", commands.cmd_fit, "fit parameters to observed step length asymmetry "
@@ -138,7 +158,13 @@ def parser() -> argparse.ArgumentParser:
                     "noise (common random numbers)")
     ft.add_argument("--participants-model", type=int, default=8, metavar="K",
                     help="simulated participants averaged into the model curve")
-    ft.add_argument("--starts", type=int, default=3, help="starting points of the group fit")
+    ft.add_argument("--starts", type=int, default=3, help="starting points of the group fit: "
+                    "the experiment's value (or --start) and points spanning the parameter's "
+                    "range (or --bounds; else a factor 10 either side)")
+    ft.add_argument("--start", action="append", metavar="NAME=VALUE", help="start the fit of "
+                    "NAME at VALUE instead of the experiment's value (repeatable)")
+    ft.add_argument("--bounds", action="append", metavar="NAME=LO:HI", help="fit NAME inside "
+                    "[LO, HI] (within its range; repeatable)")
     ft.add_argument("--iterations", type=int, default=40, help="Adam iterations")
     ft.add_argument("--out", help="output folder (default: runs/fit-<experiment>-<timestamp>)")
     return ap
@@ -149,12 +175,15 @@ def main(argv=None):
     args = parser().parse_args(argv)
     args.argv = argv
     try:
-        args.fn(args)
+        status = args.fn(args)
+    except BrokenPipeError:   # output piped into a command that stopped reading (head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (ValueError, OSError) as err:
         print(f"locad: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
-        print(f"locad: interrupted: {err or 'files already written are complete'}",
+        print(f"locad: interrupted: {str(err) or 'files already written are complete'}",
               file=sys.stderr)
         return 130
-    return 0
+    return status or 0

@@ -51,6 +51,9 @@ class Carry(NamedTuple):
       last_J: () sensed cost of the last stride (inf before the first).
       prev_t2: () second-half time of the last step (NaN at the start).
       fallen: () bool; fall_stride: () int32, 0-based stride of the fall or -1.
+      fall_cause: () int32, why it fell (:data:`FALL_CAUSES`; 0: it has not).
+
+    Once fallen, ``t`` and ``s`` stay those at the start of the stride it fell in.
     """
 
     i: jnp.ndarray
@@ -62,6 +65,19 @@ class Carry(NamedTuple):
     prev_t2: jnp.ndarray
     fallen: jnp.ndarray
     fall_stride: jnp.ndarray
+    fall_cause: jnp.ndarray
+
+
+#: Why a walker fell, by :attr:`Carry.fall_cause` code.
+FALL_CAUSES = {
+    0: "",
+    1: "stalled in the stride's first step (on belt 1): the body's speed reached zero "
+       "before the next event, so it could not vault over the stance leg",
+    2: "stalled in the stride's second step (on belt 2): the body's speed reached zero "
+       "before the next event, so it could not vault over the stance leg",
+    3: "the state became non-finite",
+    4: "the cost became non-finite",
+}
 
 
 def _context(config: Config, states, schedule, t, params):
@@ -82,6 +98,7 @@ def init_carry(schedule: sch.BeltSchedule, config: Config, p_default=None, param
         states={c.name: c.init(params, start) for c in config.components},
         last_J=jnp.asarray(jnp.inf, jnp.float64), prev_t2=jnp.asarray(jnp.nan, jnp.float64),
         fallen=jnp.asarray(False), fall_stride=jnp.asarray(-1, jnp.int32),
+        fall_cause=jnp.asarray(0, jnp.int32),
     )
 
 
@@ -199,10 +216,14 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
 
     new = Carry(i=i + 1, t=t_end, s=s_next, p_good=p_good, states=states, last_J=J,
                 prev_t2=outs.second_half_time[1], fallen=carry.fallen,
-                fall_stride=carry.fall_stride)
+                fall_stride=carry.fall_stride, fall_cause=carry.fall_cause)
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
+    cause = jnp.select([outs.fallen[0], outs.fallen[1], ~jnp.all(jnp.isfinite(s_next))],
+                       [1, 2, 3], 4).astype(jnp.int32)
+    first = ~carry.fallen & fell
     new = new._replace(i=i + 1, fallen=stop,
-                       fall_stride=jnp.where(~carry.fallen & fell, i, carry.fall_stride))
+                       fall_stride=jnp.where(first, i, carry.fall_stride),
+                       fall_cause=jnp.where(first, cause, carry.fall_cause))
 
     stance = jnp.stack([carry.prev_t2 + outs.first_half_time[0],
                         outs.second_half_time[0] + outs.first_half_time[1]])

@@ -22,8 +22,10 @@ Method (also written into ``fit.json``):
   ones bounded on both sides, the value itself otherwise. Every fit unit
   (the group, each participant) and every start runs in one batch; Adam is
   elementwise, so that is exactly independent runs. Multiple starts
-  (``starts``, spread around the experiment's values); the start with the
-  lowest final loss is kept.
+  (``starts``: the experiment's values or ``start_values``, and points
+  spanning each parameter's range or ``bounds``); the start with the lowest
+  loss is kept. A fit that did not converge is flagged (``warnings``; its
+  interval is then marked unreliable).
 * **Gradient.** Forward mode (``jax.jvp``, one per fitted parameter) through
   :func:`locad_jax.simulate_population_traced`; the loss and its gradient
   are :func:`loss_and_grad`, the one function to replace by another
@@ -60,6 +62,9 @@ from .measures import step_length_asymmetry
 MIN_STRIDES = 10
 #: The table's columns that must be present.
 REQUIRED = ("participant", "stride", "step_length_asymmetry")
+#: Column added to the observations: each one's row in the file (1-based, header not
+#: counted), for messages.
+ROW = "source_row"
 METHOD = ("Adam (optax.adam) on the mean squared difference between the observed step "
           "length asymmetry and the model's, the average over participants_model simulated "
           "participants with common random numbers (the same keys every evaluation); "
@@ -82,8 +87,9 @@ def load_observed(path):
     strides.
 
     Returns:
-      DataFrame sorted by participant and stride: ``participant`` (as read),
-      ``stride`` (int), ``step_length_asymmetry`` (float) and the others.
+      DataFrame sorted by participant and stride: ``participant`` (as read;
+      integral numbers as integers), ``stride`` (int), ``step_length_asymmetry``
+      (float), :data:`ROW` (the row in the file) and the others.
 
     Raises:
       ValueError: naming the file, the column and the problem (missing
@@ -120,9 +126,13 @@ def check_observed(df, where: str = "observed"):
     if missing:
         raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
                          f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns))})")
+    df[ROW] = np.arange(1, len(df) + 1)
     if df["participant"].isna().any():
         row = int(np.flatnonzero(df["participant"].isna())[0])
         raise ValueError(f"{where}: column 'participant' is empty in row {row + 1}")
+    ids = df["participant"]
+    if ids.dtype.kind == "f" and np.all(ids == np.round(ids)):
+        df["participant"] = ids.astype(np.int64)   # 0.0 read from a column with blanks: 0
     for col in ("stride", "step_length_asymmetry"):
         num = pd.to_numeric(df[col], errors="coerce")
         bad = num.isna() & df[col].notna()
@@ -135,8 +145,9 @@ def check_observed(df, where: str = "observed"):
     s = df["stride"].to_numpy()
     bad = (s != np.round(s)) | (s < 0) | ~np.isfinite(s)
     if bad.any():
+        i = np.flatnonzero(bad)[0]
         raise ValueError(f"{where}: column 'stride' must hold integers >= 0 (0-based stride "
-                         f"index), got {s[np.flatnonzero(bad)[0]]!r}")
+                         f"index), got {_plain(s[i])!r} in row {int(df[ROW].iloc[i])}")
     if not np.isfinite(df["step_length_asymmetry"].to_numpy()).all():
         raise ValueError(f"{where}: column 'step_length_asymmetry' has an infinite value")
     df["stride"] = df["stride"].astype(np.int64)
@@ -144,14 +155,15 @@ def check_observed(df, where: str = "observed"):
     if dup.any():
         r = df[dup].iloc[0]
         raise ValueError(f"{where}: columns 'participant', 'stride': participant "
-                         f"{_plain(r['participant'])!r} has stride {int(r['stride'])} twice")
+                         f"{_plain(r['participant'])} has stride {int(r['stride'])} twice "
+                         f"(row {int(r[ROW])})")
     if df.empty:
         raise ValueError(f"{where}: column 'step_length_asymmetry': no valid rows")
     counts = df.groupby("participant").size()
     few = counts[counts < MIN_STRIDES]
     if len(few):
         raise ValueError(f"{where}: column 'step_length_asymmetry': participant "
-                         f"{_plain(few.index[0])!r} has {int(few.iloc[0])} valid strides, needs at "
+                         f"{_plain(few.index[0])} has {int(few.iloc[0])} valid strides, needs at "
                          f"least {MIN_STRIDES}")
     return df.sort_values(["participant", "stride"]).reset_index(drop=True)
 
@@ -185,9 +197,10 @@ class Transform(NamedTuple):
         return z
 
 
-def transforms(names) -> list:
-    """One :class:`Transform` per name, from the parameter tree's ranges; ValueError
-    names an unknown or non-scalar parameter."""
+def transforms(names, bounds: dict | None = None) -> list:
+    """One :class:`Transform` per name, from the parameter tree's ranges, or from
+    ``bounds`` ``{name: (lo, hi)}`` (inside the range: a logit on them); ValueError
+    names an unknown or non-scalar parameter, or bounds outside its range."""
     known = specs()
     out = []
     if not names:
@@ -202,9 +215,19 @@ def transforms(names) -> list:
             raise ValueError(f"fit {n}: only scalar parameters can be fitted (shape {s.shape})")
         lo = None if s.lo is None else float(s.lo)
         hi = None if s.hi is None else float(s.hi)
+        if n in (bounds or {}):
+            b_lo, b_hi = (float(x) for x in bounds[n])
+            if not (b_lo < b_hi and (lo is None or b_lo >= lo) and (hi is None or b_hi <= hi)):
+                raise ValueError(f"fit bounds {n}={b_lo:g}:{b_hi:g}: need LO < HI inside its "
+                                 f"range [{lo}, {hi}]")
+            lo, hi = b_lo, b_hi
         kind = ("logit" if lo is not None and hi is not None else
                 "log" if lo is not None else "identity")
         out.append(Transform(n, kind, lo, hi))
+    unknown = set(bounds or {}) - set(names)
+    if unknown:
+        raise ValueError(f"fit bounds {sorted(unknown)[0]}: not a fitted parameter "
+                         f"({', '.join(names)})")
     return out
 
 
@@ -335,11 +358,11 @@ class FitResult(NamedTuple):
 
 
 def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
-            start_values=None):
+            start_values=None, bounds=None):
     """The :class:`Problem` of fitting ``names`` to ``observed`` (checked)."""
     import jax.numpy as jnp
 
-    trs = transforms(names)
+    trs = transforms(names, bounds)
     keys = participant_keys(seed, participants_model)
     params, schedule = experiment.population(keys, **(start_values or {}))
     validate_params(params, participants_model)
@@ -376,19 +399,34 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
                    jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W)), parts
 
 
-def start_points(z0, starts: int, spread: float = 0.7) -> np.ndarray:
-    """(starts, n) starting points in the free space: the first ``z0`` (n,), the
-    others offset by up to +-``spread`` (a factor 2 in log space) in turn above and
-    below, each parameter's offsets in a different order."""
+#: Without bounds, the starts of a parameter bounded below span this factor either side
+#: of its starting value (log space); a parameter bounded on both sides, its whole range.
+START_SPAN = 10.0
+
+
+def start_points(z0, starts: int, trs=None) -> np.ndarray:
+    """(starts, n) starting points in the free space: the first ``z0`` (n,), the others
+    spanning each parameter's range (``trs``' transforms: evenly inside a bounded
+    range; a factor :data:`START_SPAN` either side of ``z0`` in log space; +-max(|z0|,
+    1) otherwise), each parameter's in a different order."""
     z0 = np.asarray(z0, float)
     if starts == 1:
         return z0[None]
-    k = np.arange(1, starts)
-    offs = np.concatenate([[0.0], spread * np.where(k % 2, 1, -1) * np.ceil(k / 2)
-                           / np.ceil((starts - 1) / 2)])
     out = np.empty((starts, len(z0)))
+    out[0] = z0
+    k = starts - 1
     for i in range(len(z0)):
-        out[:, i] = z0[i] + (offs if i % 2 == 0 else np.concatenate([[0.0], -offs[1:]]))
+        kind = "log" if trs is None else trs[i].kind
+        if kind == "logit":
+            u = (np.arange(k) + 0.5) / k
+            pts = np.log(u) - np.log1p(-u)
+        elif kind == "log":
+            pts = z0[i] + math.log(START_SPAN) * np.linspace(-1, 1, k) if k > 1 else \
+                np.array([z0[i] - math.log(START_SPAN)])
+        else:
+            pts = z0[i] + max(abs(z0[i]), 1.0) * (np.linspace(-1, 1, k) if k > 1 else
+                                                    np.array([-1.0]))
+        out[1:, i] = pts if i % 2 == 0 else pts[::-1]
     return out
 
 
@@ -396,7 +434,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         seed: int = 0, participants_model: int = 8, starts: int = 3,
         participant_starts: int = 1, iterations: int = 40,
         step: float = 0.1, tol: float = 0.03, bootstrap: int = 2000,
-        start_values: dict | None = None, progress: bool = False) -> FitResult:
+        start_values: dict | None = None, bounds: dict | None = None,
+        progress: bool = False) -> FitResult:
     """Fit parameters to observed step length asymmetry, per participant and for the group.
 
     Args:
@@ -408,8 +447,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
       seed: seed of the K model participants' keys (common random numbers).
       participants_model: K, simulated participants averaged into the model curve.
       starts: starting points of the group fit (the experiment's values, or
-        ``start_values``, then offsets up to a factor 2 in log space); the
-        lowest loss reached is kept.
+        ``start_values``, then points spanning each parameter's range:
+        :func:`start_points`); the lowest loss reached is kept.
       participant_starts: starting points of each participant's fit (the
         first of the group's).
       iterations: Adam iterations.
@@ -419,6 +458,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         with fewer than 5 iterations.
       bootstrap: bootstrap resamples of participants for the group's interval.
       start_values: parameter values to start from instead of the experiment's.
+      bounds: ``{name: (lo, hi)}``: fit inside these bounds (and span them with
+        the starts).
       progress: print one line per 10 iterations.
 
     Returns:
@@ -440,6 +481,12 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                         ("iterations", iterations, 1), ("bootstrap", bootstrap, 0)):
         if not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"fit {flag}={v!r}: must be an integer >= {lo}")
+    beyond = observed[observed["stride"] >= exp.n_strides]
+    if len(beyond):
+        r = beyond.iloc[0]
+        raise ValueError(f"observed row {int(r[ROW])}: stride {int(r['stride'])} is beyond "
+                         f"experiment {exp.name!r}, which has {exp.n_strides} strides "
+                         f"(0 to {exp.n_strides - 1})")
     last = int(observed["stride"].max())
     n_strides = last + 1 if n_strides is None else int(n_strides)
     if n_strides < 1:
@@ -447,21 +494,22 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     kept = observed[observed["stride"] < n_strides]
     few = kept.groupby("participant").size().reindex(observed["participant"].unique(), fill_value=0)
     if (few < MIN_STRIDES).any():
-        raise ValueError(f"fit n_strides={n_strides}: participant {_plain(few.index[few < MIN_STRIDES][0])!r} "
+        raise ValueError(f"fit n_strides={n_strides}: participant {_plain(few.index[few < MIN_STRIDES][0])} "
                          f"keeps {int(few.min())} observed strides below it, needs {MIN_STRIDES}")
-    prob, parts = problem(kept, exp, names, n_strides, seed, participants_model, start_values)
+    prob, parts = problem(kept, exp, names, n_strides, seed, participants_model, start_values,
+                          bounds)
     trs = prob.transforms
     base = exp.params(**(start_values or {}))
     z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
     if not np.all(np.isfinite(z0)):
         bad = trs[int(np.flatnonzero(~np.isfinite(z0))[0])]
-        raise ValueError(f"fit {bad.name}: its starting value is on its range's edge; give "
-                         "start_values inside the range")
+        raise ValueError(f"fit {bad.name}: its starting value is on or outside its range's "
+                         "edge (or its bounds); give a start inside them")
     U = 1 + len(parts)
     # Rows of the batch: the group from `starts` points, each participant from
     # `participant_starts` of them (the first ones); Adam is elementwise, so every
     # row is an independent run.
-    pts = start_points(z0, max(starts, participant_starts))
+    pts = start_points(z0, max(starts, participant_starts), trs)
     unit = np.array([0] * starts + [u for u in range(1, U) for _ in range(participant_starts)])
     which = np.array(list(range(starts)) + list(range(participant_starts)) * (U - 1))
     z = jnp.asarray(pts[which])
@@ -531,10 +579,28 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
             "group_initial_losses": initial,
             "group_start_losses": best_loss[:starts].tolist(),
             "participant_starts": participant_starts,
+            "bounds": {tr.name: [tr.lo, tr.hi] for tr in trs},
+            "warnings": fit_warnings(bool(converged[0]), converged[1:], parts),
             "first_iteration_s": t_first, "wall_s": time.perf_counter() - t0}
     return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
                      table, float(loss_u[0]), bool(converged[0]), iterations, curves,
                      kept, info)
+
+
+def fit_warnings(converged: bool, participants_converged, parts) -> list:
+    """What a reader of a fit must know: a group fit that did not converge (its
+    interval is then unreliable), participants whose fits did not."""
+    out = []
+    if not converged:
+        out.append("the group fit did not converge: its value and its 95% interval are "
+                   "unreliable; give more --iterations, more --starts, --start NAME=VALUE "
+                   "nearer the optimum, or --bounds NAME=LO:HI")
+    bad = [p for p, c in zip(parts, participants_converged) if not c]
+    if bad:
+        out.append(f"{len(bad)} of {len(parts)} participants' fits did not converge "
+                   f"({', '.join(str(_plain(p)) for p in bad[:5])}"
+                   + (", ..." if len(bad) > 5 else "") + ")")
+    return out
 
 
 # --- Output files ----------------------------------------------------------------
@@ -557,12 +623,14 @@ def record(res: FitResult) -> dict:
         "seed": res.info["seed"], "participants_model": res.info["participants_model"],
         "loss": res.loss, "loss_unit": "mean squared difference of step length asymmetry",
         "converged": res.converged, "iterations": res.iterations,
+        "ci_reliable": res.converged and len(parts) >= 2,
+        "warnings": res.info["warnings"],
         "participant_loss": {str(p): float(v) for p, v in zip(parts["participant"], parts["loss"])},
         "participant_converged": {str(p): bool(v) for p, v in
                                   zip(parts["participant"], parts["converged"])},
         "settings": {k: v for k, v in res.info.items()
                      if k not in ("method", "interval", "experiment", "experiment_spec",
-                                  "strides", "seed",
+                                  "strides", "seed", "warnings",
                                   "participants_model", "wall_s")},
         "wall_s": res.info["wall_s"], "version": __version__,
         "versions": {**summary.versions(), "optax": optax.__version__},

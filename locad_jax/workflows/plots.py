@@ -14,6 +14,8 @@ from . import writing
 
 
 def _band(ax, df, col, color, **kw):
+    if df.empty:   # every participant fell at stride 0
+        return
     q = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
     ax.fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.3, lw=0)
     ax.plot(q.index, q[0.5], color=color, lw=1, **kw)
@@ -137,7 +139,8 @@ def save_panels(df, exp, path, overrides=None):
     axes[0].set_ylabel("treadmill speed (m/s),\npositive (the model's\nbelt speeds are "
                        "negative)", fontsize=8)
     axes[0].margins(y=0.3)
-    axes[0].legend(loc="best", fontsize=7, ncol=2)
+    if not walking.empty:
+        axes[0].legend(loc="best", fontsize=7, ncol=2)
     if exp.tied:
         _band(axes[1], walking, "stride_frequency_hz", "C2")
         axes[1].set_ylabel("stride frequency (Hz)")

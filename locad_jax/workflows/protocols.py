@@ -95,7 +95,7 @@ class Protocol(NamedTuple):
         for j, ph in enumerate(self.phases):
             ramp = self.ramp_s if ph.ramp_s is None else ph.ramp_s
             if not (ph.seconds >= 0 and ramp >= 0):
-                raise ValueError(f"protocol phase {j}: seconds={ph.seconds} and ramp_s={ramp} "
+                raise ValueError(f"protocol phase {j + 1}: seconds={ph.seconds} and ramp_s={ramp} "
                                  "must be >= 0")
             if j > 0:
                 t += ramp
@@ -141,12 +141,13 @@ class Protocol(NamedTuple):
         if not idx:
             return None
         if idx != list(range(idx[0], idx[-1] + 1)):
-            raise ValueError(f"protocol: the phases labelled {label!r} (phases {idx}) must be "
+            raise ValueError(f"protocol: the phases labelled {label!r} (phases "
+                             f"{[j + 1 for j in idx]}) must be "
                              "consecutive")
         for j in idx[1:]:
             ramp = self.ramp_s if self.phases[j].ramp_s is None else self.phases[j].ramp_s
             if ramp != 0 or self.phases[j].seconds == 0:
-                raise ValueError(f"protocol phase {j}: a {label!r} phase after another one "
+                raise ValueError(f"protocol phase {j + 1}: a {label!r} phase after another one "
                                  "must have ramp_s=0 and seconds > 0")
         bounds = self.phase_bounds()
         # After the last phase the belts keep its speeds and its label (phase_labels).

@@ -27,7 +27,13 @@ from .table import TABLE_RECORDS, population_table
 
 
 class PopulationRun(NamedTuple):
-    """Result of :func:`run`: records (P, N, ...), stride indices (N,), params, timing."""
+    """Result of :func:`run`: records (P, N, ...), stride indices (N,), params, timing.
+
+    ``fall_cause`` (P,) codes of :data:`locad_jax.model.stride.FALL_CAUSES`;
+    ``fall_time`` (P,) (sqrt(L/g)) and ``fall_state`` (P, 5) are the time and
+    mid-stance state at the start of the stride a participant fell in (its last
+    ones otherwise).
+    """
 
     records: dict
     strides: np.ndarray
@@ -36,6 +42,9 @@ class PopulationRun(NamedTuple):
     fall_stride: np.ndarray
     wall_s: float
     varied: tuple = ()
+    fall_cause: np.ndarray | None = None
+    fall_time: np.ndarray | None = None
+    fall_state: np.ndarray | None = None
 
     def table(self, protocol=None):
         """The per-stride table (:func:`locad_jax.workflows.table.population_table`) of this run,
@@ -44,6 +53,34 @@ class PopulationRun(NamedTuple):
         df = population_table(self.records, self.strides, protocol,
                               C.LEG_LENGTH if protocol is None else protocol.leg_length)
         return add_varied_columns(df, self.params, self.varied)
+
+
+#: Peak memory of a run (``locad run``: records, table and files) per participant-stride,
+#: per participant (carry, a chunk's noise) and fixed (JAX, compiled programs), bytes: upper
+#: bounds of the measured peaks (docs/PERFORMANCE.md).
+BYTES_PER_PARTICIPANT_STRIDE = 3000
+BYTES_PER_PARTICIPANT = 200_000
+BYTES_FIXED = 800 * 2**20
+
+
+def estimate_bytes(participants: int, n_strides: int) -> int:
+    """Peak memory (bytes) of running and tabulating ``participants`` x ``n_strides``."""
+    return (BYTES_FIXED + participants * BYTES_PER_PARTICIPANT
+            + participants * n_strides * BYTES_PER_PARTICIPANT_STRIDE)
+
+
+def available_bytes() -> int:
+    """Memory this machine has available now (``MemAvailable``; else its physical memory)."""
+    import os
+
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 def add_varied_columns(df, params: Params, names, rows=None):
@@ -81,6 +118,15 @@ def device_groups(blocks: list) -> list:
         return blocks
     blocks = blocks + [blocks[0]] * (-len(blocks) % d)
     return [np.concatenate(blocks[i:i + d]) for i in range(0, len(blocks), d)]
+
+
+def restart_clock(bar, desc: str) -> None:
+    """Restart a tqdm bar's clock where it stands (its rate and time left then leave
+    out what came before: compilation), with a new description."""
+    done = bar.n
+    bar.reset()
+    bar.initial = bar.n = bar.last_print_n = done
+    bar.set_description(desc)
 
 
 def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
@@ -134,16 +180,19 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                 recs[b].append(jax.device_get(res.records))
                 if b == 0:
                     strides.append(np.asarray(res.stride[0]))
-                    bar.set_description("simulating")
                 size = len(k)
                 bar.update(max(0, min(size, n_rows - b * size)) * step)
+                if b == 0 and done == 0:
+                    restart_clock(bar, "simulating")
             done += step
     records = {k: np.concatenate([np.concatenate([r[k] for r in rb], axis=1)
                                   for rb in recs])[:n_rows] for k in recs[0][0]}
     fallen = np.concatenate([np.asarray(c.fallen) for c in carries])[:n_rows]
-    fall_stride = np.concatenate([np.asarray(c.fall_stride) for c in carries])[:n_rows]
-    return PopulationRun(records, np.concatenate(strides), params, fallen, fall_stride,
-                         time.perf_counter() - t0)
+    final = {f: np.concatenate([np.asarray(getattr(c, f)) for c in carries])[:n_rows]
+             for f in ("fall_stride", "fall_cause", "t", "s")}
+    return PopulationRun(records, np.concatenate(strides), params, fallen, final["fall_stride"],
+                         time.perf_counter() - t0, fall_cause=final["fall_cause"],
+                         fall_time=final["t"], fall_state=final["s"])
 
 
 def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None = None,

@@ -5,6 +5,7 @@ import sys
 import numpy as np
 
 from .. import __version__
+from ..model import constants as C
 from ..model.params import flat_params
 from .variability import text
 
@@ -19,10 +20,78 @@ def falls_text(fallen, fall_stride, shown: int = 5) -> str:
     return f"falls: {len(idx)} of {len(fallen)} ({first}{more})"
 
 
-def summary(exp, df, wall, participants, n_strides, fallen, fall_stride) -> str:
-    """Short text summary: falls, wall time, per-phase headline measures."""
+def fall_details(res, protocol) -> list:
+    """Why and where each fallen participant of ``res`` (a
+    :class:`~locad_jax.workflows.runner.PopulationRun`) fell: one dict per fall with
+    ``participant``, ``stride``, ``time_s`` (the falling stride's start), ``phase``
+    (its label, or "ramp into LABEL"), ``belt_speeds_mps`` (treadmill speeds, positive;
+    of the noiseless schedule), ``cause`` (:data:`locad_jax.model.stride.FALL_CAUSES`)
+    ``midstance_speed_mps`` (the body's speed over the stance foot at that
+    stride's start; 0.95 m/s at a run's start at the default leg length) and
+    ``last_belt_change`` (the belt change begun last before the fall: its start
+    ``started_s``, ``from_mps``, ``to_mps``, ``ramp_s``; None if none)."""
+    from ..model.stride import FALL_CAUSES
+    from .protocols import phase_labels
+
+    tu, su = C.time_unit(protocol.leg_length), C.speed_unit(protocol.leg_length)
+    knots = protocol.knots()
+    labels = [ph.label for ph in protocol.phases]
+    out = []
+    for i in np.flatnonzero(res.fallen):
+        t = float(res.fall_time[i])
+        phase = str(phase_labels(protocol, np.array([t]))[0])
+        if phase == "ramp":
+            nxt = next((lab for lab, a, _ in protocol.phase_bounds() if a > t), labels[-1])
+            phase = f"ramp into {nxt!r}" if nxt else "a ramp"
+        elif phase == "":
+            phase = "an unlabelled phase"
+        belts = [-float(np.interp(t, knots[:, 0], knots[:, b])) * su for b in (1, 2)]
+        change = [k for k in range(len(knots) - 1) if knots[k, 0] <= t
+                  and (knots[k, 1:] != knots[k + 1, 1:]).any()]
+        last = None if not change else {
+            "started_s": float(knots[change[-1], 0]) * tu,
+            "from_mps": [-float(v) * su for v in knots[change[-1], 1:]],
+            "to_mps": [-float(v) * su for v in knots[change[-1] + 1, 1:]],
+            "ramp_s": float(knots[change[-1] + 1, 0] - knots[change[-1], 0]) * tu}
+        out.append({"participant": int(i), "stride": int(res.fall_stride[i]),
+                    "time_s": t * tu, "phase": phase, "belt_speeds_mps": belts,
+                    "last_belt_change": last,
+                    "cause": FALL_CAUSES[int(res.fall_cause[i])],
+                    "midstance_speed_mps": float(res.fall_state[i][1]) * su})
+    return out
+
+
+def falls_lines(details, shown: int = 3) -> list:
+    """Text lines of :func:`fall_details` (the first ``shown``, then how many more)."""
+    lines = []
+    for d in details[:shown]:
+        b1, b2 = d["belt_speeds_mps"]
+        c = d["last_belt_change"]
+        change = "" if c is None else (
+            f", {d['time_s'] - c['started_s']:.1f} s after the belts began changing from "
+            f"{c['from_mps'][0]:.2f}/{c['from_mps'][1]:.2f} to {c['to_mps'][0]:.2f}/"
+            f"{c['to_mps'][1]:.2f} m/s over {c['ramp_s']:.1f} s")
+        lines.append(f"  fall: participant {d['participant']} at stride {d['stride']} "
+                     f"(t = {d['time_s']:.1f} s, {d['phase']}, belts {b1:.2f} and {b2:.2f} m/s"
+                     f"{change}): {d['cause']}; speed over the stance foot at that stride's "
+                     f"start {d['midstance_speed_mps']:.2f} m/s")
+    if len(details) > shown:
+        same = len({(d["cause"], d["phase"]) for d in details}) == 1
+        lines.append(f"  ... and {len(details) - shown} more falls"
+                     + (" (the same cause, in the same phase)" if same else "")
+                     + "; all of them in run.json's fall_details")
+    return lines
+
+
+def summary(exp, df, wall, participants, n_strides, fallen, fall_stride, details=(),
+            warnings=()) -> str:
+    """Short text summary: falls (with :func:`fall_details` ``details``), wall time,
+    per-phase headline measures, then ``warnings``."""
+    falls = (falls_text(fallen, fall_stride) if not len(details)
+             else f"falls: {int(np.sum(fallen))} of {len(fallen)}")
     lines = [f"{exp.name} ({exp.alias or 'user'}, {exp.figure}): {participants} participants x "
-             f"{n_strides} strides in {wall:.1f} s, {falls_text(fallen, fall_stride)}"]
+             f"{n_strides} strides in {wall:.1f} s, {falls}"]
+    lines += falls_lines(list(details))
     col, name, fmt = (("stride_frequency_hz", "stride frequency (Hz)", "{:.4f}") if exp.tied else
                       ("step_length_asymmetry", "step length asymmetry", "{:+.3f}"))
     walking = df[~df.fallen]
@@ -40,7 +109,28 @@ def summary(exp, df, wall, participants, n_strides, fallen, fall_stride) -> str:
         ea, eb = med.loc[idx[:5], "energy_rate"].mean(), med.loc[idx[-50:], "energy_rate"].mean()
         lines.append(f"  {label:>16}: {fmt.format(a)} -> {fmt.format(b)}   "
                      f"energy {ea:.4f} -> {eb:.4f}")
+    lines += [f"  warning: {w}" for w in warnings]
     return "\n".join(lines)
+
+
+def run_warnings(exp, res, n_strides) -> list:
+    """What a researcher should know about a run that finished: strides past the
+    protocol's end (at its last phase's speeds), every participant fallen."""
+    out = []
+    end = exp.protocol.duration()
+    if "t_end" in res.records:
+        t_end = np.asarray(res.records["t_end"])
+        past = np.where(np.isfinite(t_end), t_end, -np.inf).max(axis=0) > end
+        if past.any():
+            first = int(res.strides[np.argmax(past)])
+            tu = C.time_unit(exp.protocol.leg_length)
+            out.append(f"the protocol ends at {end * tu:.1f} s; strides {first} to "
+                       f"{n_strides - 1} ran past it at its last phase's belt speeds "
+                       "(lengthen the last phase, or give fewer --strides)")
+    if len(res.fallen) and res.fallen.all():
+        out.append("every participant fell: the table has no walking strides after the "
+                   "last fall (see the falls above)")
+    return out
 
 
 def versions() -> dict:
@@ -65,4 +155,6 @@ def run_record(command, exp, overrides, res, seed, participants, n_strides) -> d
         "participants": participants, "strides": n_strides, "version": __version__,
         "versions": versions(), "wall_s": res.wall_s, "falls": int(res.fallen.sum()),
         "fall_strides": {int(i): int(res.fall_stride[i]) for i in np.flatnonzero(res.fallen)},
+        "fall_details": fall_details(res, exp.protocol),
+        "warnings": run_warnings(exp, res, n_strides),
     }

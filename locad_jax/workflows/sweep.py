@@ -55,16 +55,19 @@ SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
 VARY = "vary."
 
 
-def load_spec(path, vary: dict | None = None) -> dict:
+def load_spec(path, vary: dict | None = None, population: dict | None = None) -> dict:
     """Read and validate a sweep spec; returns it with ``points`` (list of dicts).
 
     Every point's values are checked against the parameter tree here, before
     anything runs or is written (ValueError: one line naming the file).
     ``vary`` ({name: distribution text}, the command's ``--vary``) is merged
     into the spec's ``[vary]`` table (so into its fingerprint: a resume needs
-    the same ``--vary``).
+    the same ``--vary``); ``population`` (``participants``, ``seed``,
+    ``strides``: the command's options, None where not given) replaces the
+    spec's values, likewise.
     """
     spec = experiments.read_toml(path)
+    spec.update({k: v for k, v in (population or {}).items() if v is not None})
     if vary:   # the command's --vary: added to (and replacing names of) the spec's [vary]
         spec["vary"] = {**spec.get("vary", {}), **vary}
     unknown = set(spec) - SPEC_KEYS
@@ -155,7 +158,7 @@ def _varied_names(exp, points) -> list:
     return sorted({n for p in points for n in _point_exp(exp, p).varied_names})
 
 
-def _spec_exp(spec, spec_dir):
+def spec_experiment(spec, spec_dir):
     """The spec's experiment with its ``[vary]`` distributions (``spec_dir``: the spec's folder)."""
     exp = experiments.find(spec["experiment"], spec_dir)
     return exp.with_vary(spec.get("vary", {}))
@@ -226,7 +229,7 @@ def _written(out, c, fingerprint):
 
 
 def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: int, out: str,
-              compile_cache_dir: str | None = None) -> dict:
+              compile_cache_dir: str | None = None, progress: bool = False) -> dict:
     """Simulate chunk ``c`` of a sweep and write ``strides/part-{c:05d}.parquet`` atomically.
 
     Self-contained: everything comes from the arguments (plain data, sent to a
@@ -242,6 +245,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
       c: chunk index; chunk_rows: rows per chunk (the manifest's).
       out: the sweep's output folder (shared by every worker).
       compile_cache_dir: JAX's persistent compilation cache for this process.
+      progress: a progress bar over the chunk's participant-strides.
 
     Returns:
       the chunk record ``{"chunk", "fingerprint", "rows", "wall_s", "falls"}``.
@@ -257,7 +261,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
         jax.config.update("jax_compilation_cache_dir", compile_cache_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     t0 = time.perf_counter()
-    exp = _spec_exp(spec, spec_dir)
+    exp = spec_experiment(spec, spec_dir)
     n_strides = int(spec.get("strides", exp.n_strides))
     points = spec["points"]
     chunk = _chunks(spec, chunk_rows)[c]
@@ -265,7 +269,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
     keys, params, schedule = _batch(exp, chunk, keys_all, points)
     record = TABLE_RECORDS + tuple(r for r in exp.records if r not in TABLE_RECORDS)
     res = runner.run_population(keys, params, schedule, n_strides, record,
-                                spec["record_every"], config=exp.config)
+                                spec["record_every"], config=exp.config, progress=progress)
     df = res.table(exp.protocol)
     row_idx = df["participant"].to_numpy()
     df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
@@ -288,7 +292,8 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
 
 
 def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None = None,
-              client=None, compile_cache_dir: str | None = None, vary: dict | None = None):
+              client=None, compile_cache_dir: str | None = None, vary: dict | None = None,
+              population: dict | None = None):
     """Run (or resume) a sweep; returns the path of its Parquet dataset.
 
     Args:
@@ -303,13 +308,15 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
       compile_cache_dir: JAX's persistent compilation cache for the workers.
       vary: per-participant distributions added to the spec's ``[vary]``
         (:func:`load_spec`).
+      population: ``participants``, ``seed``, ``strides`` replacing the spec's
+        (:func:`load_spec`).
     """
     if chunk_rows is not None and (isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int)
                                    or chunk_rows < 1):
         raise ValueError(f"chunk_rows={chunk_rows!r}: must be an integer >= 1")
-    spec = load_spec(spec_path, vary)
+    spec = load_spec(spec_path, vary, population)
     spec_dir = os.path.dirname(os.path.abspath(spec_path))
-    exp = _spec_exp(spec, spec_dir)
+    exp = spec_experiment(spec, spec_dir)
     n_strides = int(spec.get("strides", exp.n_strides))
     P, points = spec["participants"], spec["points"]
     n_rec = -(-n_strides // spec["record_every"])
@@ -354,7 +361,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
               disable=not progress) as bar:
         if client is None:
             for c in todo:
-                done(run_chunk(spec, spec_dir, fp, c, size, out))
+                done(run_chunk(spec, spec_dir, fp, c, size, out, progress=progress))
                 bar.update()
         else:
             from .cluster import run_tasks
@@ -388,4 +395,5 @@ def load(out: str) -> pd.DataFrame:
     return pd.read_parquet(os.path.join(out, "strides"))
 
 
-__all__ = ["SWEEPABLE", "load", "load_spec", "run_chunk", "run_sweep", "rows_per_chunk"]
+__all__ = ["SWEEPABLE", "load", "load_spec", "run_chunk", "run_sweep", "rows_per_chunk",
+           "spec_experiment"]

@@ -9,8 +9,9 @@ release's run-type name, :func:`find` also a TOML file.
 import os
 
 from .catalogue import BUILTIN, EXO_HIGH_NOISE, EXPLICIT_GAIN, FOOT_MASS_ADDED, foot_mass_settings
-from .experiment import EXPLICIT_LABEL, Experiment, protocol_settings
-from .toml import load_toml, number, read_toml, validate_vary
+from .experiment import EXPLICIT_LABEL, Experiment, paper_figure, protocol_settings
+from .fields import number
+from .toml import load_toml, read_toml, validate_vary
 
 REGISTRY = {e.name: e for e in BUILTIN}
 ALIASES = {e.alias: e.name for e in BUILTIN if e.alias}   # the release's run types
@@ -33,4 +34,4 @@ def find(name: str, base: str = ".") -> Experiment:
 
 __all__ = ["ALIASES", "BUILTIN", "EXO_HIGH_NOISE", "EXPLICIT_GAIN", "EXPLICIT_LABEL",
            "Experiment", "FOOT_MASS_ADDED", "REGISTRY", "find", "foot_mass_settings", "get",
-           "load_toml", "number", "protocol_settings", "read_toml", "validate_vary"]
+           "load_toml", "number", "paper_figure", "protocol_settings", "read_toml", "validate_vary"]

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 from .. import protocols as pr
 
 #: Phase label of the strides the explicit-feedback module acts on (the protocols' and the
@@ -161,36 +163,112 @@ class Experiment(NamedTuple):
                              "noise": None if p.noise is None else p.noise._asdict()}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> Experiment:
-        """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings); its
-        ``imports`` are imported first (they register the components it uses)."""
+    def from_dict(cls, d: dict, where: str = "experiment_spec") -> Experiment:
+        """The experiment of :meth:`to_dict` (numbers may be "inf"/"nan" strings), checked
+        as strictly as a TOML experiment: ValueError, one line starting with ``where``,
+        naming the field (phases counted from 1). Its ``imports`` are imported first
+        (they register the components it uses)."""
         import importlib
 
-        import numpy as np
+        from ...model.config import Config, check_selected
+        from ...model.params import validate_params
+        from .. import variability as va
+        from .fields import number
 
+        def num(field, v, **kw):   # strict JSON writes non-finite numbers as strings
+            return number(where, field, float(v) if v in ("inf", "-inf", "nan") else v, **kw)
+
+        def table(value, field):
+            if not isinstance(value, dict):
+                raise ValueError(f"{where}: {field}: expected an object, got {value!r}")
+            return value
+
+        def keys(value, field, known, required=()):
+            bad = set(table(value, field)) - set(known)
+            if bad:
+                raise ValueError(f"{where}: {field}: unknown key {sorted(bad)[0]!r}; "
+                                 f"known: {', '.join(sorted(known))}")
+            for k in required:
+                if k not in value:
+                    raise ValueError(f"{where}: {field}: missing {k!r}")
+
+        fields = ("name", "alias", "figure", "description", "n_strides", "settings",
+                  "learning_rate_spread", "config", "varied", "records", "imports", "protocol")
+        keys(d, "experiment_spec", fields, ("name", "n_strides", "settings", "protocol"))
         for name in d.get("imports", ()):
             importlib.import_module(name)
-
         p = d["protocol"]
-        protocol = pr.Protocol([pr.Phase(**ph) for ph in p["phases"]], float(p["ramp_s"]),
-                               float(p["leg_length"]), p["speeds_in"],
-                               None if p["noise"] is None else pr.BeltNoise(**p["noise"]))
-        settings = {k: np.asarray(v, float).tolist() if isinstance(v, list) else float(v)
-                    for k, v in d["settings"].items()}
-        config = {k: tuple(v) if isinstance(v, list) else v for k, v in d.get("config", {}).items()}
-        from .. import variability as va
-
-        varied = {k: va.parse(k, v) if isinstance(v, str) else (float(v[0]), float(v[1]))
-                  for k, v in d.get("varied", {}).items()}
-        return cls(d["name"], d["alias"], d["figure"], d["description"], protocol,
-                   int(d["n_strides"]), settings, float(d["learning_rate_spread"]), config,
-                   varied, tuple(d.get("records", ())), tuple(d.get("imports", ())))
+        keys(p, "protocol", ("phases", "ramp_s", "leg_length", "speeds_in", "noise"),
+             ("phases",))
+        if not isinstance(p["phases"], list) or not p["phases"]:
+            raise ValueError(f"{where}: protocol phases: give one or more phases")
+        phases = []
+        for j, ph in enumerate(p["phases"]):
+            at = f"protocol phase {j + 1}"
+            keys(ph, at, pr.Phase._fields, ("seconds", "v1", "v2"))
+            ramp = ph.get("ramp_s")
+            phases.append(pr.Phase(
+                num(f"{at} seconds", ph["seconds"], minimum=0),
+                num(f"{at} v1", ph["v1"]), num(f"{at} v2", ph["v2"]),
+                str(ph.get("label", "")),
+                None if ramp is None else num(f"{at} ramp_s", ramp, minimum=0)))
+        noise = p.get("noise")
+        if noise is not None:
+            keys(noise, "protocol noise", pr.BeltNoise._fields)
+            noise = pr.BeltNoise(**{k: v if v is None or k.endswith("knot") or k == "scale_belt2"
+                                    else num(f"protocol noise {k}", v)
+                                    for k, v in noise.items()})
+        if p.get("speeds_in", "nondim") not in ("nondim", "m/s"):
+            raise ValueError(f"{where}: protocol speeds_in = {p['speeds_in']!r}: 'nondim' or "
+                             "'m/s'")
+        protocol = pr.Protocol(phases, num("protocol ramp_s", p.get("ramp_s", 10.0),
+                                              minimum=0),
+                               num("protocol leg_length", p.get("leg_length", 0.95),
+                                      minimum=1e-9),
+                               p.get("speeds_in", "nondim"), noise)
+        settings = {}
+        for k, v in table(d["settings"], "settings").items():
+            vals = v if isinstance(v, list) else [v]
+            nums = [num(f"settings {k}", x) for x in _flat(vals)]
+            settings[k] = np.reshape(nums, np.shape(vals)).tolist() if isinstance(v, list) \
+                else nums[0]
+        config = {k: tuple(v) if isinstance(v, list) else v
+                  for k, v in table(d.get("config", {}), "config").items()}
+        varied = {}
+        for k, v in table(d.get("varied", {}), "varied").items():
+            try:
+                varied[k] = (va.parse(k, v) if isinstance(v, str)
+                             else (num(f"varied {k}", v[0]),
+                                   num(f"varied {k}", v[1])))
+            except (TypeError, IndexError):
+                raise ValueError(f"{where}: varied {k}: a distribution or [lo, hi]") from None
+        exp = cls(str(d["name"]), str(d.get("alias", "")), str(d.get("figure", "user")),
+                  str(d.get("description", "")), protocol,
+                  num("n_strides", d["n_strides"], integer=True, minimum=1), settings,
+                  num("learning_rate_spread", d.get("learning_rate_spread", 0.0),
+                         minimum=0), config, varied, tuple(d.get("records", ())),
+                  tuple(d.get("imports", ())))
+        try:
+            protocol.knots()
+            validate_params(exp.params())
+            check_selected(Config(**config), exp.params())
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{where}: {err}") from None
+        return exp
 
     @property
     def tied(self) -> bool:
         """Whether the belts are tied throughout (stride frequency is the measure)."""
         k = self.protocol.knots()
         return bool((k[:, 1] == k[:, 2]).all())
+
+
+def paper_figure(figure: str) -> str:
+    """The paper's figure number of an experiment's ``figure``: the release's numbering
+    (``"Fig. 3a (paper 4a)"``) gives way to the paper's (``"Fig. 4a"``)."""
+    import re
+
+    return re.sub(r"Fig\. \S+ \(paper (\S+)\)", r"Fig. \1", figure).replace(" / ", ", ")
 
 
 def protocol_settings(protocol: pr.Protocol) -> dict:
@@ -200,6 +278,15 @@ def protocol_settings(protocol: pr.Protocol) -> dict:
     on exactly the strides the table labels so."""
     span = protocol.span(EXPLICIT_LABEL)
     return {} if span is None else {"explicit.t_on": span[0], "explicit.t_off": span[1]}
+
+
+def _flat(values):
+    """The numbers of a nested list, in order."""
+    for v in values:
+        if isinstance(v, list):
+            yield from _flat(v)
+        else:
+            yield v
 
 
 def _plain(v):

@@ -57,6 +57,53 @@ def summary(with_feedback: pd.DataFrame, reference: pd.DataFrame, protocol) -> p
     return pd.DataFrame(rows)
 
 
+def implicit_asymmetry(df: pd.DataFrame) -> pd.Series:
+    """The implicit part's step length asymmetry of each stride: that of the learner's
+    nominal step lengths ``D = 2 |sin p|`` (``p_1``: odd step, ``p_4``: even step),
+    ``(D_even - D_odd) / (D_even + D_odd)``, the sign of ``step_length_asymmetry`` when
+    belt 1 is fast (the explicit protocols' belts). The explicit module's correction
+    is not in it: it is what the implicit learner has learned."""
+    d_odd, d_even = np.abs(np.sin(df.p_1)), np.abs(np.sin(df.p_4))
+    return (d_even - d_odd) / (d_even + d_odd)
+
+
+def progress(df: pd.DataFrame, a: float, b: float) -> np.ndarray:
+    """Per participant (P,): the least-squares slope of :func:`implicit_asymmetry`
+    against the stride index over strides starting in ``[a, b)`` s (per stride)."""
+    s = df[(df.time_s >= a) & (df.time_s < b) & ~df.fallen]
+    return np.asarray([np.polyfit(g.stride.to_numpy(float), implicit_asymmetry(g).to_numpy(),
+                                  1)[0] for _, g in s.groupby("participant")])
+
+
+def implicit_summary(with_feedback: pd.DataFrame, reference: pd.DataFrame,
+                     protocol) -> dict:
+    """The implicit learner while the module is on, against protocol 0 (the same
+    participants: the same seed). Signs are those of learning: ``direction`` is the
+    sign of protocol 0's median :func:`progress` over the window (the way the
+    implicit part moves as it learns), and every number is multiplied by it.
+
+    * ``progress_with``, ``progress_0``: median :func:`progress` over the window
+      (per stride), ``progress_ratio`` their ratio (below 1: learning slower);
+    * ``deficit``: median over participants of protocol 0's implicit asymmetry minus
+      that with feedback over the window's last 30 s (positive: learned less);
+    * ``deficit_p``: one-sided paired t-test p-value that the deficit is > 0.
+    """
+    from scipy import stats
+
+    a, b = window_s(protocol)
+    pw, p0 = progress(with_feedback, a, b), progress(reference, a, b)
+    direction = float(np.sign(np.median(p0)))
+    end = lambda df: window_mean(df.assign(imp=implicit_asymmetry(df)),  # noqa: E731
+                                 b - 30.0, b, "imp")
+    deficit = direction * (end(reference) - end(with_feedback))
+    return {"direction": direction, "progress_with": direction * float(np.median(pw)),
+            "progress_0": direction * float(np.median(p0)),
+            "progress_ratio": float(np.median(pw) / np.median(p0)),
+            "deficit": float(np.median(deficit)),
+            "deficit_p": float(stats.ttest_1samp(deficit, 0.0, alternative="greater").pvalue),
+            "participants": len(deficit)}
+
+
 def figure(panels, path, title=""):
     """Fig. 10c-d style figure: one panel per ``(label, df_feedback, df_0, protocol,
     (x0_s, x1_s))``, population median step length asymmetry against time with and

@@ -54,6 +54,20 @@ def test_absent_module_is_bitwise_the_release(plain):
     assert np.all(np.asarray(forced.records["explicit_correction"]) == 0.0)
 
 
+def test_learner_sees_the_walked_command_only_as_an_option(with_feedback):
+    """``explicit.learner_sees = 1`` (the other reading of the Methods): the learner records
+    the corrected command, so its controller departs from the default reading's once the
+    module acts, and not before."""
+    walked = _sim(EXP.params(**{"explicit.learner_sees": 1.0}), WITH)
+    on = np.asarray(with_feedback.records["explicit_on"]) == 1.0
+    first = int(np.argmax(on))
+    a, b = (np.asarray(r.records["p_good"]) for r in (walked, with_feedback))
+    np.testing.assert_array_equal(a[:first + 1], b[:first + 1])
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(np.asarray(walked.records["p_try"])[:first + 1],
+                                  np.asarray(with_feedback.records["p_try"])[:first + 1])
+
+
 def test_phase_labels_are_the_strides_the_module_acts_on(with_feedback):
     on = np.asarray(with_feedback.records["explicit_on"]) == 1.0
     labels = pr.phase_labels(PROTO, np.asarray(with_feedback.records["t_start"]))
@@ -161,12 +175,45 @@ def test_table_labels_the_feedback_strides(populations, name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_faster_progress_toward_symmetry_while_on(populations, name):
+def test_nearer_symmetry_while_on(populations, name):
+    """The walked asymmetry is nearer symmetry while the module is on (its immediate
+    correction; progress is the next test's)."""
     s = ef.summary(populations[name], populations["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
     assert abs(s.loc["before (last 30 s)", "closer"]) < 1e-3   # the same up to the switch-on
     assert s.loc["on: first 60 s", "closer"] > 0.01
     assert s.loc["on: whole window", "closer"] > 0.003
+
+
+def _implicit(populations, name):
+    return ef.implicit_summary(populations[name], populations["explicit-feedback-0"],
+                               ex.get(name).protocol)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="does not hold: while the module is on (gain 0.2) the "
+                   "implicit part progresses at 0.73 of protocol 0's rate (protocol 1's belts, "
+                   "8 participants; docs/beyond/explicit-feedback.md)")
+@pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
+def test_faster_progress_toward_symmetry_while_on(populations, name):
+    """The paper: faster progress toward symmetry while the module is on. Progress is
+    the implicit part's (:func:`explicit_feedback.progress`: the change per stride of
+    the asymmetry of the learner's own nominal step lengths), not the module's offset."""
+    s = _implicit(populations, name)
+    assert s["progress_0"] > 0 and s["progress_with"] > s["progress_0"], s
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="does not hold: at the window's end the implicit "
+                   "part is 0.021 behind protocol 0's (gain 0.2, protocol 1, 8 participants, "
+                   "paired p = 2e-10; docs/beyond/explicit-feedback.md)")
+@pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
+def test_without_degrading_implicit_learning(populations, name):
+    """The paper: the module acts "without degrading the implicit learner's
+    performance": at the window's end the implicit part is not significantly behind
+    protocol 0's (the same participants; one-sided paired t-test at 5%)."""
+    s = _implicit(populations, name)
+    assert s["deficit_p"] >= 0.05, s
 
 
 @pytest.mark.slow

@@ -283,3 +283,36 @@ def test_proprioceptive_realignment():
         assert first + 0.03 < end[name] < -0.02                         # reduced, still negative
         assert window(m, "energy_rate", 545, 645) < window(m, "energy_rate", 0, 10) - 0.005
     assert end["proprioceptive-realignment-100"] > end["proprioceptive-realignment-50"] + 0.01
+
+
+# ---------------------------------------------------------------- a walk no person takes
+
+def test_implausible_gait_flags_asymmetry_or_energy_far_outside_walking():
+    import pandas as pd
+
+    from locad_jax.workflows.summary import implausible_gait
+
+    n = 200
+    base = dict(stride=np.arange(n), fallen=False)
+    rows = [pd.DataFrame({**base, "participant": 0, "step_length_asymmetry": 0.02,
+                          "energy_rate": 0.07}),
+            pd.DataFrame({**base, "participant": 1, "energy_rate": 0.07,
+                          "step_length_asymmetry": np.where(np.arange(n) > 120, 0.9, 0.0)}),
+            pd.DataFrame({**base, "participant": 2, "step_length_asymmetry": 0.0,
+                          "energy_rate": np.where(np.arange(n) > 120, 0.5, 0.07)})]
+    assert implausible_gait(pd.concat(rows)).tolist() == [False, True, True]
+
+
+@pytest.mark.slow
+def test_task_error_a_drift_after_the_split_is_flagged():
+    """Task error a, after the split on tied belts, drifts to an asymmetry near 1 and an
+    energy rate ~30 times baseline: the run says so (issue: never a silent curve)."""
+    from locad_jax.workflows import summary
+
+    e = ex.get("task-error-a")
+    r = runner.run(e, 2, 0)
+    df = r.table(e.protocol)
+    assert summary.implausible_gait(df).all()
+    assert any("outside human gait" in w for w in summary.run_warnings(e, r, e.n_strides, df))
+    last = df[df.participant == 0].tail(50)
+    assert last.step_length_asymmetry.median() > 0.9

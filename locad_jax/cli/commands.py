@@ -128,7 +128,7 @@ def cmd_run(args):
                               column_metadata(df.columns, exp.varied_names))
         fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
         record = summary.run_record(["locad", *args.argv], exp, overrides, res, seed,
-                                    participants, n_strides)
+                                    participants, n_strides, df)
         writing.write_json(record, os.path.join(out, "run.json"))
     print(summary.summary(exp, df, res.wall_s, participants, n_strides, res.fallen,
                           res.fall_stride, record["fall_details"], record["warnings"]))
@@ -218,10 +218,14 @@ def cmd_compare(args):
                                           "participants": participants, "strides": n_strides,
                                           "version": __version__})
     cols = ["theory", "initial_transient", "final_asymmetry", "after_effect",
-            "energy_change_percent", "energy_monotonicity", "time_constant", "falls"]
+            "energy_change_percent", "energy_monotonicity", "time_constant", "falls",
+            "implausible"]
     print(f"compare {exp.name}: {len(names)} theories x {participants} participants x "
           f"{n_strides} strides in {res.wall_s:.1f} s")
     print(res.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    for _, r in res.table[res.table.implausible > 0].iterrows():
+        print(f"  warning: {r.theory}: {r.implausible} of {participants} participants end "
+              "outside human gait (column implausible, `locad docs theories`)")
     print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
 
 

@@ -87,18 +87,21 @@ class Pace(NamedTuple):
 
 
 class Command(NamedTuple):
-    """``command.command`` (step 5b): outputs an object with ``p_cmd`` (8,), the command walked.
+    """``command.command`` (step 5b): outputs an object with ``p_cmd`` (8,), the command
+    walked, and ``p_learn`` (8,), the controller the learner records as tried.
 
     Attributes:
       p_cmd: (8,) the command so far (``p_try``, or an earlier module's output).
-      p_try: (8,) the controller the learner tries (it records and learns from this).
+      p_try: (8,) the controller the learner tries.
       t: () the stride's start time.
+      p_learn: (8,) what the learner records so far (``p_try``, or an earlier module's).
     """
 
     p_cmd: jnp.ndarray
     p_try: jnp.ndarray
     t: jnp.ndarray
     config: object
+    p_learn: jnp.ndarray = None
 
 
 # --- each step -------------------------------------------------------------------

@@ -9,7 +9,7 @@ calls a hook of the component(s) selected in one slot
 5.    ``pacing.command``: cues the walker tracks change ``p_good``; the
       controller tried is ``p_try = p_good + exploration``
 5b.   ``command.command``: modules in parallel (explicit feedback) change
-      the command walked, never the learner's ``p_try``
+      the command walked and (an option) what the learner records as tried
 6.    two steps, each: ``sensing.observe`` -> ``device.feedback`` ->
       controller (:mod:`locad_jax.model.controller`) -> ``swing.land`` ->
       ``device.stance`` -> plant (:mod:`locad_jax.model.walker`)
@@ -189,10 +189,12 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     for c in config.slot("pacing"):
         p_good = p_good + call(c, "command", Pace(carry.t, p_good, config))
     p_try = p_good + xi
-    # 5b. Modules in parallel: the command walked (the learner records p_try).
-    p_cmd = p_try
+    # 5b. Modules in parallel: the command walked, and what the learner records (p_try
+    # unless a module's option says otherwise).
+    p_cmd = p_learn = p_try
     for c in config.slot("command"):
-        p_cmd = call(c, "command", Command(p_cmd, p_try, carry.t, config)).p_cmd
+        out = call(c, "command", Command(p_cmd, p_try, carry.t, config, p_learn))
+        p_cmd, p_learn = out.p_cmd, out.p_learn
     # 6. Walk one stride.
     s_next, outs = _walk(call, carry.s, p_cmd, carry.t, params, z.velocity, schedule, config)
     t_end = outs.t_midstance[1]
@@ -208,7 +210,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
     # 8-11. The learner records the stride and refits (a fallen walker's window is kept).
-    call(learner, "update", Learn(i, carry.s, p_try, s_next, J, stop, config))
+    call(learner, "update", Learn(i, carry.s, p_learn, s_next, J, stop, config))
     # 12-13. Memory formation, and the next context, sensed at the stride's end.
     call(memory, "update", Remember(i, p_good, J, used, p_default,
                                     _context(config, states, schedule, t_end, params).value,

@@ -28,6 +28,7 @@ import numpy as np
 from ..analysis import measures as am
 from ..model import constants as C
 from . import runner, theories as th, writing
+from .summary import implausible_gait
 
 SLA = "step_length_asymmetry"
 ENERGY = "energy_rate"
@@ -47,6 +48,10 @@ COLUMNS = {
     "participants": ("-", "participants simulated (the same seed and participants for every "
                           "theory)"),
     "falls": ("-", "participants who fell; the measures are medians over the others"),
+    "implausible": ("-", "participants who end outside human gait (over their last 50 "
+                         "strides |step length asymmetry| > 0.5 or energy rate > 5x their first "
+                         "strides'; locad_jax.workflows.summary.implausible_gait): the model's "
+                         "state, not a walk a person would take"),
     "initial_transient": ("non-dim", "step length asymmetry (eq. 9, relative to the fast belt), "
                                      "mean of the first 5 strides of the perturbation"),
     "final_asymmetry": ("non-dim", "step length asymmetry, mean of the last 50 strides of the "
@@ -180,7 +185,6 @@ def run_compare(exp, names, participants: int, seed: int = 0, n_strides: int | N
 
     import pandas as pd
 
-
     if not names:
         raise ValueError("--theories: give at least one theory; known: " + ", ".join(th.THEORIES))
     for name in names:
@@ -197,7 +201,8 @@ def run_compare(exp, names, participants: int, seed: int = 0, n_strides: int | N
             m = {k: float(np.nanmedian(v)) if np.isfinite(v).any() else np.nan
                  for k, v in measures(df, exp.protocol).items()}
         rows.append({"theory": name, "description": th.THEORIES[name].description,
-                     "participants": participants, "falls": int(res.fallen.sum()), **m})
+                     "participants": participants, "falls": int(res.fallen.sum()),
+                     "implausible": int(implausible_gait(df).sum()), **m})
     table = pd.DataFrame(rows)[list(COLUMNS)]
     return Comparison(table, tables, wall)
 
@@ -236,7 +241,9 @@ def figure(comparison: Comparison, exp, path: str) -> str:
         row = comparison.table.set_index("theory").loc[name]
         ax.set_title(f"{name}: transient {row.initial_transient:+.3f}, final "
                      f"{row.final_asymmetry:+.3f}, after-effect {row.after_effect:+.3f}, "
-                     f"energy {row.energy_change_percent:+.1f}%", fontsize=8)
+                     f"energy {row.energy_change_percent:+.1f}%"
+                     + (f"; {row.implausible} OUTSIDE HUMAN GAIT" if row.implausible else ""),
+                     fontsize=8, color="C3" if row.implausible else "k")
     axes[-1, 0].set_xlabel("stride")
     fig.suptitle(f"locad compare {exp.name}: {comparison.table.participants.iloc[0]} "
                  "participants per theory, median and interquartile range (perturbation "

@@ -113,12 +113,49 @@ def summary(exp, df, wall, participants, n_strides, fallen, fall_stride, details
     return "\n".join(lines)
 
 
-def run_warnings(exp, res, n_strides) -> list:
+#: A walker whose step length asymmetry exceeds this in magnitude, or whose energy rate
+#: exceeds IMPLAUSIBLE_ENERGY times its first strides' (medians over 50 strides), is
+#: outside human gait: on split belts people's asymmetry stays within about 0.3.
+IMPLAUSIBLE_ASYMMETRY = 0.5
+IMPLAUSIBLE_ENERGY = 5.0
+#: Strides of the windows compared (the first and the last walking ones).
+IMPLAUSIBLE_WINDOW = 50
+
+
+def implausible_gait(df):
+    """Participants (a pandas Series of bool by ``participant``) whose last
+    :data:`IMPLAUSIBLE_WINDOW` walking strides have a median ``|step_length_asymmetry|``
+    above :data:`IMPLAUSIBLE_ASYMMETRY` or a median ``energy_rate`` above
+    :data:`IMPLAUSIBLE_ENERGY` times their first strides' median: a model state outside
+    human walking, which a figure of medians would show as a silent curve."""
+    import pandas as pd
+
+    walking = df[~df.fallen].sort_values(["participant", "stride"])
+
+    def one(g):
+        first = g.energy_rate.head(IMPLAUSIBLE_WINDOW).median()
+        last = g.tail(IMPLAUSIBLE_WINDOW)
+        return bool(last.step_length_asymmetry.abs().median() > IMPLAUSIBLE_ASYMMETRY
+                    or last.energy_rate.median() > IMPLAUSIBLE_ENERGY * first)
+
+    return pd.Series({j: one(g) for j, g in walking.groupby("participant")}, dtype=bool)
+
+
+def run_warnings(exp, res, n_strides, df=None) -> list:
     """What a researcher should know about a run that finished: strides past the
-    protocol's end (at its last phase's speeds), every participant fallen."""
+    protocol's end (at its last phase's speeds; a user's protocol, or more strides than
+    a built-in experiment's), every participant fallen, walkers
+    outside human gait (:func:`implausible_gait`, with the table ``df``)."""
+    from .experiments import REGISTRY
+
     out = []
     end = exp.protocol.duration()
-    if "t_end" in res.records:
+    # The built-in experiments run the release's stride counts, past their protocols' ends
+    # by design; a user's protocol, or more strides than the experiment's, get the warning.
+    builtin = REGISTRY.get(exp.name)
+    own = (builtin is not None and builtin.protocol == exp.protocol
+           and n_strides <= builtin.n_strides)
+    if "t_end" in res.records and not own:
         t_end = np.asarray(res.records["t_end"])
         past = np.where(np.isfinite(t_end), t_end, -np.inf).max(axis=0) > end
         if past.any():
@@ -130,6 +167,16 @@ def run_warnings(exp, res, n_strides) -> list:
     if len(res.fallen) and res.fallen.all():
         out.append("every participant fell: the table has no walking strides after the "
                    "last fall (see the falls above)")
+    if df is not None:
+        odd = implausible_gait(df)
+        if odd.any():
+            ids = [int(j) for j in odd.index[odd]]
+            out.append(f"{len(ids)} of {len(odd)} participants end outside human gait "
+                       f"(over the last {IMPLAUSIBLE_WINDOW} strides |step length asymmetry| "
+                       f"> {IMPLAUSIBLE_ASYMMETRY:g} or energy rate > {IMPLAUSIBLE_ENERGY:g}x "
+                       f"its first strides'): participants "
+                       + ", ".join(map(str, ids[:8])) + (", ..." if len(ids) > 8 else "")
+                       + "; the model's state, not a walk a person would take")
     return out
 
 
@@ -142,10 +189,11 @@ def versions() -> dict:
             "numpy": np.__version__, "python": sys.version.split()[0]}
 
 
-def run_record(command, exp, overrides, res, seed, participants, n_strides) -> dict:
+def run_record(command, exp, overrides, res, seed, participants, n_strides, df=None) -> dict:
     """The content of ``run.json``: what ran (the experiment in full, the overrides, seed,
     participants, strides), the parameters every participant used, versions, timing and
-    falls. ``locad run --from run.json`` reruns it."""
+    falls and warnings (``df``: the run's table, for :func:`implausible_gait`).
+    ``locad run --from run.json`` reruns it."""
     return {
         "command": list(command), "experiment": exp.name, "alias": exp.alias,
         "figure": exp.figure, "experiment_spec": exp.to_dict(), "overrides": overrides,
@@ -156,5 +204,5 @@ def run_record(command, exp, overrides, res, seed, participants, n_strides) -> d
         "versions": versions(), "wall_s": res.wall_s, "falls": int(res.fallen.sum()),
         "fall_strides": {int(i): int(res.fall_stride[i]) for i in np.flatnonzero(res.fallen)},
         "fall_details": fall_details(res, exp.protocol),
-        "warnings": run_warnings(exp, res, n_strides),
+        "warnings": run_warnings(exp, res, n_strides, df),
     }

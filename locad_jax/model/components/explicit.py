@@ -16,7 +16,11 @@ angle is ``sign(theta_end_n) arcsin(D_n / 2)``, computed as an increment of
 ``theta_end_n``). The stabilizing controller
 then walks the corrected command; the implicit learner records and learns
 from ``p_try``, its own output, never the module's (the paper: "the
-implicit module is only aware of its own output").
+implicit module is only aware of its own output"). ``learner_sees = 1`` is
+the other reading, kept as a named option: the learner records the command
+walked (its output plus the correction), so that it credits the cost to
+what was walked (docs/beyond/explicit-feedback.md, "The implicit learner's
+deficit").
 
 The module is on for strides starting at ``t_on <= t < t_off`` (the
 stride's start time). An experiment's protocol sets ``t_on`` and
@@ -43,7 +47,6 @@ from ..component import Column, Component, Record
 from ..spec import Spec
 
 
-
 class ExplicitFeedback(NamedTuple):
     """Parameters of the explicit-feedback module (group ``explicit`` of Params)."""
 
@@ -56,6 +59,10 @@ class ExplicitFeedback(NamedTuple):
     t_off: Annotated[float, Spec("explicit feedback acts on strides starting before this time "
                                  "(set from the protocol's 'explicit-feedback' phases)",
                                  "sqrt(L/g)", finite=False)] = math.inf
+    learner_sees: Annotated[float, Spec("what the implicit learner records as the controller "
+                                        "it tried: 0 its own output p_try (the paper), 1 the "
+                                        "command walked (p_try plus the correction)", "0/1",
+                                        0.0, 1.0)] = 0.0
 
 
 class ExplicitState(NamedTuple):
@@ -117,10 +124,13 @@ class CommandOut(NamedTuple):
     p_cmd: jnp.ndarray        # (8,) the corrected command
     correction: jnp.ndarray   # (2,) nominal step-length changes of the odd and even step
     on: jnp.ndarray           # () bool, whether the module acts on this stride
+    p_learn: jnp.ndarray      # (8,) what the learner records: p_try, or p_cmd (learner_sees)
 
 
 def _command(state, inputs, params):
-    return state, CommandOut(*command(state, params.explicit, inputs.p_cmd, inputs.t))
+    p_cmd, correction, on = command(state, params.explicit, inputs.p_cmd, inputs.t)
+    p_learn = jnp.where(params.explicit.learner_sees > 0.5, p_cmd, inputs.p_learn)
+    return state, CommandOut(p_cmd, correction, on, p_learn)
 
 
 def _update(state, inputs, params):

@@ -35,13 +35,13 @@ def check_speed(path, field: str, v: float, speeds_in: str, leg_length: float) -
     su = 1.0 if speeds_in == "m/s" else C.speed_unit(leg_length)
     if lo <= v * su <= hi:
         return
-    unit = "m/s" if speeds_in == "m/s" else (f"non-dimensional, {lo / su:.3g} to {hi / su:.3g} "
-                                             f"at leg_length {leg_length:g} m")
+    unit = "" if speeds_in == "m/s" else (f" (non-dimensional, {lo / su:.3g} to {hi / su:.3g} "
+                                          f"at leg_length {leg_length:g} m)")
     sign = (" Treadmill speeds are positive (the belt moves backward under the walker; the "
             f"model's sign is applied inside): write {field.split()[-1]} = {-v:g}."
             if v < 0 and lo <= -v * su <= hi else "")
-    raise ValueError(f"{path}: {field} = {v:g}: belt speeds must be {lo:g} to {hi:g} m/s "
-                     f"({unit}); set allow_any_speed = true to go outside this range.{sign}")
+    raise ValueError(f"{path}: {field} = {v:g}: belt speeds must be {lo:g} to {hi:g} m/s"
+                     f"{unit}; set allow_any_speed = true to go outside this range.{sign}")
 
 
 def load_toml(path) -> Experiment:

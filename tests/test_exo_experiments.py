@@ -148,7 +148,9 @@ def delay_runs():
 @pytest.fixture(scope="module")
 def metronome_runs():
     return {"high": _summary("exo-metronome"), "low": _summary("exo-metronome-low-noise"),
-            "high-down": _summary("exo-metronome-down-first")}
+            "high-down": _summary("exo-metronome-down-first"),
+            # the control: the same walkers and exoskeleton, the metronome ignored
+            "low-control": _summary("exo-metronome-low-noise", **{"metronome.gain": 0.0})}
 
 
 def _change(run, phase, col, a="early", b="late"):
@@ -188,10 +190,16 @@ def test_high_noise_walker_does_not_adapt_on_first_exposure(metronome_runs):
 
 @pytest.mark.slow
 def test_broad_experience_speeds_up_the_low_noise_learner(metronome_runs):
-    low = metronome_runs["low"]
-    first = _change(low, "adaptation", "step_frequency")
-    assert _after_experience(low, "step_frequency") > 3 * first
-    assert _after_experience(low, "energy_rate") < 0.0
+    """Over the re-exposure phase (600 s, the same strides in both runs) the walker after
+    the metronome sweep moves its step frequency toward the optimum (0.65) and lowers its
+    energy faster than the control, which walked the same time with the exoskeleton and
+    no metronome; it ends nearer the optimum."""
+    low, ctl = metronome_runs["low"], metronome_runs["low-control"]
+    f, f0 = (_change(r, "re-exposure", "step_frequency") for r in (low, ctl))
+    e, e0 = (_change(r, "re-exposure", "energy_rate") for r in (low, ctl))
+    assert f > 2 * f0 > 0 and e < e0 < 0
+    end = lambda r: float(r["re-exposure"]["late"]["step_frequency"].median())  # noqa: E731
+    assert end(low) > end(ctl)
 
 
 @pytest.mark.slow

@@ -17,8 +17,7 @@ import sys
 from .. import __version__
 from .arguments import (check_cluster, check_memory, check_out, check_seed, cluster_flags,
                         default_out, parse_bounds, parse_sets, parse_theories, population_args,
-                        positive,
-                        read_run, with_vary)
+                        positive, read_run, with_vary)
 
 
 #: Exit status of ``locad run`` when every participant fell (its files are still written).
@@ -362,34 +361,17 @@ def cmd_experiments(args):
                   + (f"  [{e.alias}]" if e.alias else ""))
 
 
-def _doc_experiments():
-    from ..workflows.experiments import formats
-
-    return formats.EXPERIMENT_FORMAT
-
-
-def _doc_sweeps():
-    from ..workflows.experiments import formats
-
-    return formats.SWEEP_FORMAT
-
-
-def _doc_columns():
-    from ..workflows.table import columns_markdown
-
-    return columns_markdown()
-
-
-def _doc_theories():
-    from ..workflows.compare import columns_markdown
-
-    return columns_markdown()
-
-
-#: ``locad docs PAGE``: the pages an installed copy can print.
-DOC_PAGES = {"experiments": _doc_experiments, "sweeps": _doc_sweeps, "columns": _doc_columns,
-             "theories": _doc_theories}
+#: ``locad docs PAGE``: the pages an installed copy can print, as ``(module, name)`` of
+#: the text or of the function that makes it (imported only for the page asked for).
+DOC_PAGES = {"experiments": ("..workflows.experiments.formats", "EXPERIMENT_FORMAT"),
+             "sweeps": ("..workflows.experiments.formats", "SWEEP_FORMAT"),
+             "columns": ("..workflows.table", "columns_markdown"),
+             "theories": ("..workflows.compare", "columns_markdown")}
 
 
 def cmd_docs(args):
-    print(DOC_PAGES[args.page](), end="")
+    import importlib
+
+    module, name = DOC_PAGES[args.page]
+    page = getattr(importlib.import_module(module, __package__), name)
+    print(page() if callable(page) else page, end="")

@@ -28,7 +28,8 @@ import numpy as np
 from ..analysis import measures as am
 from ..model import constants as C
 from . import runner, theories as th, writing
-from .summary import implausible_gait
+from .summary import (IMPLAUSIBLE_ASYMMETRY, IMPLAUSIBLE_ENERGY, IMPLAUSIBLE_WINDOW,
+                      implausible_gait)
 
 SLA = "step_length_asymmetry"
 ENERGY = "energy_rate"
@@ -48,10 +49,11 @@ COLUMNS = {
     "participants": ("-", "participants simulated (the same seed and participants for every "
                           "theory)"),
     "falls": ("-", "participants who fell; the measures are medians over the others"),
-    "implausible": ("-", "participants who end outside human gait (over their last 50 "
-                         "strides |step length asymmetry| > 0.5 or energy rate > 5x their first "
-                         "strides'; locad_jax.workflows.summary.implausible_gait): the model's "
-                         "state, not a walk a person would take"),
+    "implausible": ("-", "participants who end outside human gait (over their last "
+                         f"{IMPLAUSIBLE_WINDOW} strides |step length asymmetry| > "
+                         f"{IMPLAUSIBLE_ASYMMETRY:g} or energy rate > {IMPLAUSIBLE_ENERGY:g}x "
+                         "their first strides'; locad_jax.workflows.summary.implausible_gait): "
+                         "the model's state, not a walk a person would take"),
     "initial_transient": ("non-dim", "step length asymmetry (eq. 9, relative to the fast belt), "
                                      "mean of the first 5 strides of the perturbation"),
     "final_asymmetry": ("non-dim", "step length asymmetry, mean of the last 50 strides of the "

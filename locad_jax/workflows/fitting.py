@@ -415,17 +415,16 @@ def start_points(z0, starts: int, trs=None) -> np.ndarray:
     out = np.empty((starts, len(z0)))
     out[0] = z0
     k = starts - 1
+    offsets = np.linspace(-1, 1, k) if k > 1 else np.array([-1.0])   # of the span, in turn
     for i in range(len(z0)):
         kind = "log" if trs is None else trs[i].kind
         if kind == "logit":
             u = (np.arange(k) + 0.5) / k
             pts = np.log(u) - np.log1p(-u)
         elif kind == "log":
-            pts = z0[i] + math.log(START_SPAN) * np.linspace(-1, 1, k) if k > 1 else \
-                np.array([z0[i] - math.log(START_SPAN)])
+            pts = z0[i] + math.log(START_SPAN) * offsets
         else:
-            pts = z0[i] + max(abs(z0[i]), 1.0) * (np.linspace(-1, 1, k) if k > 1 else
-                                                    np.array([-1.0]))
+            pts = z0[i] + max(abs(z0[i]), 1.0) * offsets
         out[1:, i] = pts if i % 2 == 0 else pts[::-1]
     return out
 

@@ -221,10 +221,9 @@ class Experiment(NamedTuple):
         if p.get("speeds_in", "nondim") not in ("nondim", "m/s"):
             raise ValueError(f"{where}: protocol speeds_in = {p['speeds_in']!r}: 'nondim' or "
                              "'m/s'")
-        protocol = pr.Protocol(phases, num("protocol ramp_s", p.get("ramp_s", 10.0),
-                                              minimum=0),
+        protocol = pr.Protocol(phases, num("protocol ramp_s", p.get("ramp_s", 10.0), minimum=0),
                                num("protocol leg_length", p.get("leg_length", 0.95),
-                                      minimum=1e-9),
+                                   minimum=1e-9),
                                p.get("speeds_in", "nondim"), noise)
         settings = {}
         for k, v in table(d["settings"], "settings").items():
@@ -245,8 +244,8 @@ class Experiment(NamedTuple):
         exp = cls(str(d["name"]), str(d.get("alias", "")), str(d.get("figure", "user")),
                   str(d.get("description", "")), protocol,
                   num("n_strides", d["n_strides"], integer=True, minimum=1), settings,
-                  num("learning_rate_spread", d.get("learning_rate_spread", 0.0),
-                         minimum=0), config, varied, tuple(d.get("records", ())),
+                  num("learning_rate_spread", d.get("learning_rate_spread", 0.0), minimum=0),
+                  config, varied, tuple(d.get("records", ())),
                   tuple(d.get("imports", ())))
         try:
             protocol.knots()
@@ -291,8 +290,6 @@ def _flat(values):
 
 def _plain(v):
     """JSON-ready copy of a setting or config value (tuples and arrays as lists)."""
-    import numpy as np
-
     if isinstance(v, dict):
         return {k: _plain(x) for k, x in v.items()}
     if isinstance(v, (tuple, list, np.ndarray)):

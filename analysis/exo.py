@@ -2,7 +2,8 @@
 and device delay (Supp. Fig. 7). Summaries, sweeps and the figures of docs/beyond/exo.md.
 
 ``python -m locad_jax.analysis.exo figures OUTDIR`` writes ``exo-metronome.png`` and
-``exo-delay.png`` and prints their numbers (``delay OUTDIR``: the delay figure only).
+``exo-delay.png`` and prints their numbers (``delay OUTDIR``: the delay sweep and figure
+only; ``credit``: the split of the learner's credit at each delay, :func:`credit_split`).
 """
 
 import sys
@@ -116,8 +117,89 @@ def figure_metronome(runs, path, target=0.65):
     plt.close(fig)
 
 
-def figure_delay(runs, path):
-    """``runs``: {delay (steps): table}."""
+#: Delays (steps) and seeds of the Supp. Fig. 7 sweep (docs/beyond/exo.md).
+DELAYS = (0.0, 1.0, 1.5, 2.0, 3.0, 4.0)
+SEEDS = (0, 1, 2)
+#: ``exo_freq.sense`` values: what the device reads.
+SENSES = {"duration": 1.0, "length": 0.0}
+
+
+def delay_sweep(delays=DELAYS, seeds=SEEDS, senses=SENSES, participants=8):
+    """Learning over the exo phase of ``exo-delay-none`` at each delay, device and seed.
+
+    Returns (rows, runs): rows a DataFrame (sense, delay, seed, step_frequency,
+    energy_rate: medians of the per-participant changes, last 100 strides minus strides
+    50-150 of the phase); runs {(sense, delay): table} of the first seed, for the figure.
+    """
+    import pandas as pd
+
+    rows, runs = [], {}
+    for sense, value in senses.items():
+        for d in delays:
+            for seed in seeds:
+                df = table("exo-delay-none", participants, seed,
+                           **{"exo_freq.delay": d, "exo_freq.sense": value})
+                rows.append({"sense": sense, "delay": d, "seed": seed,
+                             **{c: change(df, "adaptation", c)
+                                for c in ("step_frequency", "energy_rate")}})
+                print(rows[-1], flush=True)
+                if seed == seeds[0]:
+                    runs[sense, d] = df
+    return pd.DataFrame(rows), runs
+
+
+def credit_split(delays=DELAYS, participants=4, seed=0, window=30, span=(250, 1400)):
+    """Where the learner's credit for the delayed assistance comes from (duration device).
+
+    Refits the learner's two models over each ``window`` of strides (every 10th
+    window in strides ``span`` of ``exo-delay-none``), ordinary least squares as
+    in eqs. 5-7, and splits its descent direction ``-g = -(G + F (I-A)^-1 B)`` into
+    the direct part ``-G`` (the stride's own cost against its own controller) and
+    the state path ``-F (I-A)^-1 B`` (the cost against the mid-stance state, times
+    the state's steady response to the controller). Each is projected on the unit
+    direction ``u`` along which the undelayed learner's controller moves. Returns
+    a DataFrame (delay, learner, direct, state_path; ``delay`` NaN: the device
+    off), means over windows and participants; ``learner`` is the run's own
+    recorded gradient along ``u``, which the two parts should add up to.
+    """
+    import pandas as pd
+
+    def records(**settings):
+        e = ex.get("exo-delay-none")
+        e = e._replace(settings={**e.settings, "exo_freq.sense": 1.0, **settings})
+        r = runner.run(e, participants, seed, None,
+                       record=("state", "p_try", "J", "p_good", "grad"))
+        return {k: np.asarray(v) for k, v in r.records.items()}
+
+    def split(rec, u):
+        direct, path = [], []
+        for j in range(rec["J"].shape[0]):
+            x, p, J = rec["state"][j, :, 1:], rec["p_try"][j], rec["J"][j]
+            for i in range(span[0], span[1], 10):
+                rows = slice(i - window, i)
+                X = np.column_stack([x[rows], p[rows], np.ones(window)])
+                dyn = np.linalg.lstsq(X, x[i - window + 1:i + 1], rcond=None)[0]
+                cost = np.linalg.lstsq(X, J[rows], rcond=None)[0]
+                A, B, F, G = dyn[:4].T, dyn[4:12].T, cost[:4], cost[4:12]
+                direct.append(-G @ u)
+                path.append(-(F @ np.linalg.solve(np.eye(4) - A, B)) @ u)
+        return float(np.mean(direct)), float(np.mean(path))
+
+    runs = {d: records(**{"exo_freq.delay": d}) for d in delays}
+    runs[float("nan")] = records(**{"exo_freq.magnitude": 0.0})
+    base = runs[delays[0]]["p_good"]
+    u = (base[:, span[1]] - base[:, span[0]]).mean(axis=0)
+    u /= np.linalg.norm(u)
+    rows = []
+    for d, rec in runs.items():
+        learner = float(-(rec["grad"][:, span[0]:span[1]] @ u).mean())
+        rows.append({"delay": d, "learner": learner, **dict(zip(("direct", "state_path"),
+                                                                 split(rec, u)))})
+    return pd.DataFrame(rows)
+
+
+def figure_delay(rows, runs, path):
+    """Supp. Fig. 7: ``rows`` and ``runs`` of :func:`delay_sweep`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,20 +207,25 @@ def figure_delay(runs, path):
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     styles = ["-", "--", ":", "-."]
-    shown = [d for d in sorted(runs) if d in (0.0, 1.0, 2.0, 3.0)]
+    shown = [d for d in sorted({d for _, d in runs}) if d in (0.0, 1.0, 2.0, 3.0)]
     for k, d in enumerate(shown):
         for ax, col in zip(axes[:2], ("step_frequency", "energy_rate")):
-            _median(ax, runs[d], col, ls=styles[k % 4], label=f"delay {d:g} steps")
+            _median(ax, runs["duration", d], col, ls=styles[k % 4], label=f"delay {d:g} steps")
     axes[0].set_ylabel("step frequency (1/time unit)")
     axes[1].set_ylabel("energy rate (non-dim)")
     for ax in axes[:2]:
         ax.set_xlabel("stride")
+        ax.set_title("device times earlier steps (sense = 1)", fontsize=8)
     axes[0].legend(fontsize=7)
-    ds = sorted(runs)
-    axes[2].plot(ds, [change(runs[d], "adaptation", "step_frequency") for d in ds], "o-",
-                 color="tab:red")
+    for sense, marker in (("duration", "o-"), ("length", "s--")):
+        g = rows[rows.sense == sense].groupby("delay").step_frequency
+        axes[2].errorbar(g.mean().index, g.mean(), yerr=[g.mean() - g.min(), g.max() - g.mean()],
+                         fmt=marker, ms=4, capsize=2, label=f"senses step {sense}")
+    axes[2].legend(fontsize=7)
     axes[2].set_xlabel("delay (steps)")
     axes[2].set_ylabel("step-frequency change over exo on\n(last 100 - strides 50-150)")
+    axes[2].set_title(f"mean and range over seeds {', '.join(map(str, sorted(rows.seed.unique())))}",
+                      fontsize=8)
     axes[2].axhline(0, color="k", lw=0.5)
     fig.suptitle("exo-delay (Supp. Fig. 7): frequency-dependent assistance from the current or "
                  "an earlier step; no sensory noise; blue baseline, red exo on", fontsize=9)
@@ -158,13 +245,13 @@ def main(argv):
             print(name, metronome_numbers(df), flush=True)
         figure_metronome(runs, f"{out}/exo-metronome.png")
     if cmd in ("figures", "delay"):
-        runs = {d: table("exo-delay-none", **{"exo_freq.delay": d})
-                for d in (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)}
-        for d, df in runs.items():
-            print("delay", d, {c: change(df, "adaptation", c)
-                               for c in ("step_frequency", "energy_rate")}, flush=True)
-        figure_delay(runs, f"{out}/exo-delay.png")
-
+        rows, runs = delay_sweep()
+        print(rows.pivot_table(index="delay", columns="sense",
+                               values=["step_frequency", "energy_rate"],
+                               aggfunc=["mean", "min", "max"]).to_string(), flush=True)
+        figure_delay(rows, runs, f"{out}/exo-delay.png")
+    if cmd in ("figures", "credit"):
+        print(credit_split().to_string(), flush=True)
 
 if __name__ == "__main__":
     main(sys.argv[1:])

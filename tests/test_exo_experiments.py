@@ -2,6 +2,8 @@
 Supp. Fig. 7): parameter validation, bitwise defaults, the mechanisms, and the claims
 on small populations (slow)."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,8 +13,9 @@ import locad_jax as lj
 from locad_jax.model import constants as C
 from locad_jax.workflows import experiments as ex
 from locad_jax.model.components import pacing
-from locad_jax.workflows import runner
 from locad_jax.model.components.devices import delayed, frequency
+
+import seeds
 
 KEY = jax.random.key(3)
 TIED = lj.make_schedule([[0, -0.40, -0.40]])
@@ -77,20 +80,48 @@ def test_delayed_exoskeleton_delay_interpolates_between_none_and_one_step():
 
 
 def test_frequency_exoskeleton_reads_the_delayed_step():
-    dev = lj.FrequencyExoskeleton(magnitude=0.1, target_frequency=0.6, width=0.05, speed=0.4)
+    """Length sensing (sense 0): the end-of-stance angle of step k - delay."""
+    dev = lj.FrequencyExoskeleton(magnitude=0.1, target_frequency=0.6, width=0.05, speed=0.4,
+                                  sense=0.0)
     hist = jnp.asarray([0.31, 0.35, 0.29, 0.37])   # theta_e of steps k-1 .. k-4
     now = jnp.asarray(0.33)
     for d, want in ((0.0, 0.33), (1.0, 0.31), (2.0, 0.35), (0.5, 0.32), (1.5, 0.33),
                     (3.0, 0.29), (4.0, 0.37), (3.5, 0.33)):
         got = frequency.reference_angle(dev._replace(delay=d), hist, now)
         np.testing.assert_allclose(got, want, rtol=1e-14)
+    state = frequency.FrequencyState(hist, jnp.full((4,), 1.7), jnp.asarray(5.0))
     # Peak assistance where the sensed step frequency is the target.
     th = jnp.arcsin(0.4 / (2 * 0.6))
-    np.testing.assert_allclose(frequency.stance(dev, hist, th).magnitude, 0.1, rtol=1e-12)
+    np.testing.assert_allclose(frequency.stance(dev, state, th, 6.6).magnitude, 0.1, rtol=1e-12)
     f = frequency.step_frequency(dev, now)
-    np.testing.assert_allclose(frequency.stance(dev, hist, now).magnitude,
+    np.testing.assert_allclose(frequency.stance(dev, state, now, 6.6).magnitude,
                                0.1 * np.exp(-0.5 * ((f - 0.6) / 0.05) ** 2), rtol=1e-12)
-    np.testing.assert_allclose(frequency.update(dev, hist, now), [0.33, 0.31, 0.35, 0.29])
+    new = frequency.update(state, now, 6.6)
+    np.testing.assert_allclose(new.angles, [0.33, 0.31, 0.35, 0.29])
+    np.testing.assert_allclose(new.durations, [1.6, 1.7, 1.7, 1.7])
+    assert float(new.last_start) == 6.6
+
+
+def test_frequency_exoskeleton_times_earlier_steps():
+    """Duration sensing (sense 1, the default): 1 / (duration of step k - delay); delay 0 is
+    the current step's commanded frequency (no sensor knows a step's duration before it
+    ends), the same as length sensing's."""
+    dev = lj.FrequencyExoskeleton(magnitude=0.1, target_frequency=0.6, width=0.05, speed=0.4)
+    assert dev.sense == 1.0
+    # steps k-1 .. k-5 lasted 1.6 (= 6.6 - 5.0), 1.5, 1.8, 2.0, 1.9 time units
+    state = frequency.FrequencyState(jnp.full((4,), 0.31), jnp.asarray([1.5, 1.8, 2.0, 1.9]),
+                                     jnp.asarray(5.0))
+    now = jnp.asarray(0.33)
+    f_now = float(frequency.step_frequency(dev, now))
+    for d, want in ((0.0, f_now), (1.0, 1 / 1.6), (2.0, 1 / 1.5), (3.0, 1 / 1.8),
+                    (4.0, 1 / 2.0), (1.5, 0.5 / 1.6 + 0.5 / 1.5), (0.5, 0.5 * f_now + 0.5 / 1.6)):
+        got = frequency.sensed_frequency(dev._replace(delay=d), state, now, 6.6)
+        np.testing.assert_allclose(got, want, rtol=1e-14)
+    # the default controller's gait before the first step: its duration at the assumed speed
+    start = frequency.init(dev, jnp.full((8,), 0.3))
+    np.testing.assert_allclose(frequency.sensed_frequency(dev._replace(delay=1.0), start, 0.3,
+                                                          0.0),
+                               frequency.step_frequency(dev, 0.3), rtol=1e-14)
 
 
 def test_metronome_beat_sweeps_and_is_silent_outside_its_window():
@@ -116,41 +147,40 @@ def test_walker_tracks_a_steady_metronome():
     assert abs(np.median(f[-15:]) / beat - 1.0) < 0.01
 
 
-# --- the claims on small populations (slow) ----------------------------------------------
-
-P = 8   # participants per population (a block of 16 rows costs the same)
+# --- the claims on small populations at three seeds (slow) ---------------------------------
 
 
+@functools.lru_cache(maxsize=None)
 def _summary(name, **settings):
-    """Per-participant means of step frequency (steps per time unit) and energy rate over
-    windows of each phase: {phase: {"early"|"late": DataFrame}}."""
+    """{seed: {phase: {"early"|"late"|"first": DataFrame}}}: per-participant means of step
+    frequency (steps per time unit) and energy rate over windows of each phase."""
     e = ex.get(name)
     if settings:
         e = e._replace(settings={**e.settings, **settings})
-    df = runner.run(e, P, 0, None).table(e.protocol)
-    assert not df.fallen.any()
-    df["step_frequency"] = 2.0 * TU / df.stride_period
     out = {}
-    for phase, g in df.groupby("phase", sort=False):
-        s = np.sort(g.stride.unique())
-        out[phase] = {lab: g[g.stride.isin(sel)].groupby("participant")[
-            ["step_frequency", "energy_rate"]].mean() for lab, sel in
-            (("early", s[50:150]), ("late", s[-100:]), ("first", s[:5]))}
+    for seed, df in seeds.run(e)[1].items():
+        df["step_frequency"] = 2.0 * TU / df.stride_period
+        out[seed] = {}
+        for phase, g in df.groupby("phase", sort=False):
+            s = np.sort(g.stride.unique())
+            out[seed][phase] = {lab: g[g.stride.isin(sel)].groupby("participant")[
+                ["step_frequency", "energy_rate"]].mean() for lab, sel in
+                (("early", s[50:150]), ("late", s[-100:]), ("first", s[:5]))}
     return out
 
 
-@pytest.fixture(scope="module")
-def delay_runs():
-    return {d: _summary(name) for d, name in ((0, "exo-delay-none"), (1, "exo-delay"),
-                                              (2, "exo-delay-stride"))}
+def delay_runs(seed):
+    """{delay: summary}: the duration-sensing device (the default) at delays 0, 1, 2."""
+    return {d: _summary(name)[seed] for d, name in ((0, "exo-delay-none"), (1, "exo-delay"),
+                                                    (2, "exo-delay-stride"))}
 
 
-@pytest.fixture(scope="module")
-def metronome_runs():
-    return {"high": _summary("exo-metronome"), "low": _summary("exo-metronome-low-noise"),
-            "high-down": _summary("exo-metronome-down-first"),
+def metronome_runs(seed):
+    return {"high": _summary("exo-metronome")[seed],
+            "low": _summary("exo-metronome-low-noise")[seed],
+            "high-down": _summary("exo-metronome-down-first")[seed],
             # the control: the same walkers and exoskeleton, the metronome ignored
-            "low-control": _summary("exo-metronome-low-noise", **{"metronome.gain": 0.0})}
+            "low-control": _summary("exo-metronome-low-noise", **{"metronome.gain": 0.0})[seed]}
 
 
 def _change(run, phase, col, a="early", b="late"):
@@ -164,37 +194,55 @@ def _after_experience(run, col):
 
 
 @pytest.mark.slow
-def test_no_delay_learning_moves_toward_the_new_optimum(delay_runs):
-    run = delay_runs[0]
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_no_delay_learning_moves_toward_the_new_optimum(seed):
+    run = delay_runs(seed)[0]
     assert _change(run, "adaptation", "step_frequency") > 0.003   # toward 0.65 from 0.586
     assert _change(run, "adaptation", "energy_rate") < -0.0003    # energy falls
 
 
 @pytest.mark.slow
-def test_delay_of_a_stride_degrades_learning(delay_runs):
-    """A delay of two steps (one stride) degrades learning; one step does not (the
-    stride's other step is still credited to the same controller): docs/beyond/exo.md."""
-    c = {d: _change(r, "adaptation", "step_frequency") for d, r in delay_runs.items()}
-    e = {d: _change(r, "adaptation", "energy_rate") for d, r in delay_runs.items()}
-    assert c[2] < 0.75 * c[0] and e[2] > 0.75 * e[0]
-    assert abs(c[1] - c[0]) < 0.1 * c[0]   # the claim fails for a delay of one step
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_delay_degrades_or_stops_learning(seed):
+    """The device times earlier steps (sense 1): a delay of one step degrades learning and
+    a delay of one stride (two steps) all but stops it (docs/beyond/exo.md)."""
+    runs = delay_runs(seed)
+    c = {d: _change(r, "adaptation", "step_frequency") for d, r in runs.items()}
+    e = {d: _change(r, "adaptation", "energy_rate") for d, r in runs.items()}
+    assert c[1] < 0.9 * c[0] and e[1] > 0.9 * e[0]
+    assert abs(c[2]) < 0.25 * c[0] and abs(e[2]) < 0.25 * abs(e[0])
 
 
 @pytest.mark.slow
-def test_high_noise_walker_does_not_adapt_on_first_exposure(metronome_runs):
-    high = _change(metronome_runs["high"], "adaptation", "step_frequency")
-    low = _change(metronome_runs["low"], "adaptation", "step_frequency")
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_length_sensing_device_is_blind_to_a_one_step_delay(seed):
+    """Version 0.4's device (sense 0) reads the previous step's length, which the learner's
+    state carries (v_sw): a one-step delay leaves learning as it is."""
+    c0 = _change(delay_runs(seed)[0], "adaptation", "step_frequency")
+    c1 = _change(_summary("exo-delay", **{"exo_freq.sense": 0.0})[seed], "adaptation",
+                 "step_frequency")
+    assert abs(c1 - c0) < 0.05 * c0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_high_noise_walker_does_not_adapt_on_first_exposure(seed):
+    metronome = metronome_runs(seed)
+    high = _change(metronome["high"], "adaptation", "step_frequency")
+    low = _change(metronome["low"], "adaptation", "step_frequency")
     assert low > 0.001                   # spontaneous adaptation at low noise
     assert high < 0.4 * low              # little or none at high noise
 
 
 @pytest.mark.slow
-def test_broad_experience_speeds_up_the_low_noise_learner(metronome_runs):
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_broad_experience_speeds_up_the_low_noise_learner(seed):
     """Over the re-exposure phase (600 s, the same strides in both runs) the walker after
     the metronome sweep moves its step frequency toward the optimum (0.65) and lowers its
     energy faster than the control, which walked the same time with the exoskeleton and
     no metronome; it ends nearer the optimum."""
-    low, ctl = metronome_runs["low"], metronome_runs["low-control"]
+    metronome = metronome_runs(seed)
+    low, ctl = metronome["low"], metronome["low-control"]
     f, f0 = (_change(r, "re-exposure", "step_frequency") for r in (low, ctl))
     e, e0 = (_change(r, "re-exposure", "energy_rate") for r in (low, ctl))
     assert f > 2 * f0 > 0 and e < e0 < 0
@@ -203,11 +251,13 @@ def test_broad_experience_speeds_up_the_low_noise_learner(metronome_runs):
 
 
 @pytest.mark.slow
-def test_high_noise_after_experience_follows_the_sweep_end(metronome_runs):
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_high_noise_after_experience_follows_the_sweep_end(seed):
     """The non-learner's re-exposure frequency moves toward the optimum only when the sweep
     ended coming from the lower-cost side (the claim holds for one sweep direction only:
     the noisy memory stores the recent controllers, not the cheaper ones)."""
-    up = _after_experience(metronome_runs["high"], "step_frequency")
-    down = _after_experience(metronome_runs["high-down"], "step_frequency")
-    assert down > 0.005 and _after_experience(metronome_runs["high-down"], "energy_rate") < 0
+    metronome = metronome_runs(seed)
+    up = _after_experience(metronome["high"], "step_frequency")
+    down = _after_experience(metronome["high-down"], "step_frequency")
+    assert down > 0.005 and _after_experience(metronome["high-down"], "energy_rate") < 0
     assert up < 0.0

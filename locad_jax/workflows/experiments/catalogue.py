@@ -255,11 +255,13 @@ _ALL += [
                "step-frequency-dependent exoskeleton from 60 s, no delay, no sensory noise",
                _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET}, config=_FREQ_CONFIG),
     Experiment("exo-delay", "", "Supp. Fig. 7",
-               "as exo-delay-none, assistance set by the previous step's frequency (delay 1 step)",
+               "as exo-delay-none, assistance set by the measured duration of the previous step "
+               "(delay 1 step)",
                _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET, "exo_freq.delay": 1.0},
                config=_FREQ_CONFIG),
     Experiment("exo-delay-stride", "", "Supp. Fig. 7",
-               "as exo-delay-none, assistance set by the frequency two steps back (delay 2 steps)",
+               "as exo-delay-none, assistance set by the measured duration of the step two steps "
+               "back (delay 2 steps: one stride)",
                _DELAY_PROTOCOL, 1450, {**_FEXO, **_QUIET, "exo_freq.delay": 2.0},
                config=_FREQ_CONFIG),
 ]

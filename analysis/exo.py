@@ -3,7 +3,7 @@ and device delay (Supp. Fig. 7). Summaries, sweeps and the figures of docs/beyon
 
 ``python -m locad_jax.analysis.exo figures OUTDIR`` writes ``exo-metronome.png`` and
 ``exo-delay.png`` and prints their numbers (``delay OUTDIR``: the delay sweep and figure
-only; ``credit``: the split of the learner's credit at each delay, :func:`credit_split`).
+only; ``noise``: the Fig. 4e noise sweep, :func:`noise_sweep`; ``credit``: the split of the learner's credit at each delay, :func:`credit_split`).
 """
 
 import sys
@@ -117,9 +117,55 @@ def figure_metronome(runs, path, target=0.65):
     plt.close(fig)
 
 
-#: Delays (steps) and seeds of the Supp. Fig. 7 sweep (docs/beyond/exo.md).
-DELAYS = (0.0, 1.0, 1.5, 2.0, 3.0, 4.0)
+#: Seeds of the sweeps (docs/beyond/exo.md).
 SEEDS = (0, 1, 2)
+#: Additive sensory noise levels of the Fig. 4e noise sweep, down to the release's lowest
+#: Fig. 4d level (0.001) and below it to the release's default (0: multiplicative 1e-4
+#: only, the low-noise walker), and the release's Fig. 4d form of its lowest level
+#: (``"4d-0.001"``: multiplicative and additive 0.001).
+NOISE_LEVELS = (0.01, 0.005, 0.003, 0.002, 0.001, "4d-0.001", 0.0003, 0.0001, 0.0)
+#: Metronome sweep directions: ``metronome.depth`` sign (up first ends coming up from the
+#: low, costlier frequencies; down first ends coming down from the cheaper high ones).
+DIRECTIONS = {"up first": 0.1, "down first": -0.1}
+
+
+def noise_settings(level):
+    """Sensory-noise parameters of a :data:`NOISE_LEVELS` entry."""
+    if level == "4d-0.001":
+        return {"energy_noise_mult": 0.001, "energy_noise_add": 0.001}
+    return {"energy_noise_add": float(level)}
+
+
+def noise_sweep(levels=NOISE_LEVELS, seeds=SEEDS, participants=8):
+    """Fig. 4e over sensory noise: first exposure, after experience and a memory lesion.
+
+    For each noise level, sweep direction, memory (intact; ``"lesion"``: memory_rate 0,
+    no use of memory) and seed, the medians over participants of: ``first`` the change
+    of step frequency over first exposure (:func:`change`), ``after`` the end of
+    re-exposure minus the end of first exposure, ``re_exposure`` the change over
+    re-exposure, and ``after_energy`` the energy rate's change like ``after``.
+    """
+    import pandas as pd
+
+    rows = []
+    for level in levels:
+        for direction, depth in DIRECTIONS.items():
+            for memory, mem in (("intact", {}), ("lesion", {"memory_rate": 0.0})):
+                for seed in seeds:
+                    df = table("exo-metronome", participants, seed, **noise_settings(level),
+                               **{"metronome.depth": depth}, **mem)
+                    n = metronome_numbers(df)
+                    rows.append({"noise": str(level), "direction": direction, "memory": memory,
+                                 "seed": seed, "first": n["first_exposure_step_frequency"],
+                                 "after": n["after_experience_step_frequency"],
+                                 "re_exposure": change(df, "re-exposure", "step_frequency"),
+                                 "after_energy": n["after_experience_energy_rate"]})
+                    print(rows[-1], flush=True)
+    return pd.DataFrame(rows)
+
+
+#: Delays (steps) of the Supp. Fig. 7 sweep (docs/beyond/exo.md).
+DELAYS = (0.0, 1.0, 1.5, 2.0, 3.0, 4.0)
 #: ``exo_freq.sense`` values: what the device reads.
 SENSES = {"duration": 1.0, "length": 0.0}
 
@@ -250,6 +296,12 @@ def main(argv):
                                values=["step_frequency", "energy_rate"],
                                aggfunc=["mean", "min", "max"]).to_string(), flush=True)
         figure_delay(rows, runs, f"{out}/exo-delay.png")
+    if cmd == "noise":
+        levels = [float(x) if x[0].isdigit() else x for x in argv[2:]] or NOISE_LEVELS
+        rows = noise_sweep(levels)
+        print(rows.groupby(["noise", "direction", "memory"], sort=False)[
+            ["first", "after", "re_exposure", "after_energy"]].agg(["mean", "min", "max"])
+            .to_string(), flush=True)
     if cmd in ("figures", "credit"):
         print(credit_split().to_string(), flush=True)
 

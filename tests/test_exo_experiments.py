@@ -180,7 +180,10 @@ def metronome_runs(seed):
             "low": _summary("exo-metronome-low-noise")[seed],
             "high-down": _summary("exo-metronome-down-first")[seed],
             # the control: the same walkers and exoskeleton, the metronome ignored
-            "low-control": _summary("exo-metronome-low-noise", **{"metronome.gain": 0.0})[seed]}
+            "low-control": _summary("exo-metronome-low-noise", **{"metronome.gain": 0.0})[seed],
+            # memory lesioned (never used)
+            "high-lesion": _summary("exo-metronome", memory_rate=0.0)[seed],
+            "high-down-lesion": _summary("exo-metronome-down-first", memory_rate=0.0)[seed]}
 
 
 def _change(run, phase, col, a="early", b="late"):
@@ -261,3 +264,29 @@ def test_high_noise_after_experience_follows_the_sweep_end(seed):
     down = _after_experience(metronome["high-down"], "step_frequency")
     assert down > 0.005 and _after_experience(metronome["high-down"], "energy_rate") < 0
     assert up < 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="Fig. 4e's non-learner adapts after broad experience: "
+                   "here its re-exposure follows the sweep's last direction, at every noise "
+                   "where it does not adapt on first exposure (docs/beyond/exo.md)")
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_non_learner_adapts_after_broad_experience(seed):
+    """The paper's claim: after broad experience the high-noise walker, which did not adapt
+    on first exposure, moves toward the optimum, whichever way the sweep went."""
+    metronome = metronome_runs(seed)
+    for run in ("high", "high-down"):
+        assert _after_experience(metronome[run], "step_frequency") > 0.001, run
+        assert _after_experience(metronome[run], "energy_rate") < 0, run
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_high_noise_after_experience_is_not_memory(seed):
+    """With the memory lesioned (memory_rate 0) the high-noise walker ends re-exposure where
+    it does with memory: it keeps the controller the metronome left (docs/beyond/exo.md)."""
+    metronome = metronome_runs(seed)
+    for run in ("high", "high-down"):
+        with_memory = _after_experience(metronome[run], "step_frequency")
+        lesioned = _after_experience(metronome[f"{run}-lesion"], "step_frequency")
+        assert abs(with_memory - lesioned) < 0.002, run

@@ -25,8 +25,9 @@ from locad_jax.population import gait as lj_gait
 from locad_jax.model.config import Config
 from locad_jax.model.hooks import Observe
 from locad_jax.model.params import Params, replace_params, validate_params
-from locad_jax import participant_keys
 from locad_jax.workflows.table import columns
+
+import seeds
 
 RIVALS = ("symmetry-only", "task-error-a", "task-error-b", "proprioceptive-realignment-50",
           "proprioceptive-realignment-100")
@@ -166,6 +167,34 @@ def test_task_error_zero_at_tied_kinematics_and_weighted():
     assert float(te.error(outs, mid2, v, g)) == pytest.approx(10 * 0.01 / 2)
     only_length = g._replace(weight_speed=0.0)
     assert float(te.error(outs, mid2, v, only_length)) == pytest.approx(0.0, abs=1e-20)
+    # eq. 9's stance time: zero at the tied step time, off unless weighted
+    stance = jnp.asarray([ref[2], 1.2 * ref[2]])                          # 20% on belt 2
+    assert float(te.error(outs, mid, v, g, stance)) == pytest.approx(0.0, abs=1e-20)
+    with_stance = g._replace(weight_stance_time=1.0)
+    assert float(te.error(outs, mid, v, with_stance, stance)) == pytest.approx(10 * 0.04 / 2)
+    assert float(te.error(outs, mid, v, with_stance, jnp.full(2, ref[2]))) == pytest.approx(
+        0.0, abs=1e-20)
+
+
+def test_state_error_zero_at_the_tied_state_and_weighted():
+    """The Methods' E = s_hat_common - s_bar: zero on the recalled tied state, a weighted
+    square of the absolute error otherwise; the lab-frame speed reads the stance belt."""
+    v = 0.35
+    ref = np.asarray(te.expected_state(v))                               # (2, 4)
+    np.testing.assert_allclose(ref, te.TIED_STATES[4], rtol=1e-12)
+    mid = jnp.zeros((2, 5)).at[:, 2].set(ref[:, 0]).at[:, 1].set(ref[:, 1]).at[:, 3].set(
+        ref[:, 3])
+    belts = jnp.asarray(ref[:, 2] - ref[:, 1])                           # = -v
+    np.testing.assert_allclose(belts, [-v, -v], atol=1e-6)
+    g = te.StateErrorParams()
+    assert float(te.state_error(mid, belts, v, g)) == pytest.approx(0.0, abs=1e-20)
+    off = mid.at[1, 3].add(0.2)                                          # running sum +0.2
+    assert float(te.state_error(off, belts, v, g)) == pytest.approx(0.04 / 2)
+    assert float(te.state_error(off, belts, v, g._replace(weight_integral=0.0))) == \
+        pytest.approx(0.0, abs=1e-20)
+    faster_belt = belts.at[0].add(-0.1)                                  # lab speed -0.1
+    assert float(te.state_error(mid, faster_belt, v, g._replace(scale=3.0))) == \
+        pytest.approx(3 * 0.01 / 2)
 
 
 def test_tied_memory_is_monotone_in_speed():
@@ -177,38 +206,54 @@ def test_tied_memory_is_monotone_in_speed():
 @pytest.mark.slow
 def test_tied_memory_table_is_the_default_controllers_tied_walking():
     np.testing.assert_allclose(lj_gait.tied_kinematics(), te.TIED_KINEMATICS, rtol=1e-9, atol=1e-12)
+    # the running sum settles to ~1e-9 in 400 strides
+    np.testing.assert_allclose(lj_gait.tied_states(), te.TIED_STATES, rtol=1e-8, atol=1e-8)
+
+
+def test_stance_time_of_tied_walking_is_the_step_time():
+    """The stance-time term's reference: a leg's stance lasts one step in tied walking."""
+    import locad_jax as lj
+
+    res = lj.simulate(jax.random.key(0), Params(exploration=0.0), lj.make_schedule([[0, -0.35,
+                                                                                    -0.35]]),
+                      Config(n_strides=60, record=("stance_time", "step_time")))
+    st, t = (np.asarray(res.records[k])[-1] for k in ("stance_time", "step_time"))
+    np.testing.assert_allclose(st, t.mean(), rtol=1e-6)
 
 
 # ---------------------------------------------------------------- claims (slow)
 
-P = 8
 SHORT = pr.Protocol([pr.Phase(60, pr.TIED, pr.TIED, "baseline"),
                      pr.Phase(1790, pr.FAST, pr.SLOW, "adaptation")])
+#: Participants per seed and theory: two theories x three seeds x 2 fill a block of 16 rows.
+PER_SEED = 2
 
 
 @functools.lru_cache(maxsize=None)
 def pair(first, second, n_strides):
-    """Per-stride medians of two theories sharing a config, P participants each, simulated
-    as one block of 2P rows (the same P participant keys for both: common random numbers)
-    on the short protocol; ``{name: DataFrame indexed by stride}``."""
+    """Per-stride medians of two theories sharing a config, at each seed: ``{seed: {name:
+    DataFrame indexed by stride}}``. PER_SEED participants of each seed per theory, all
+    simulated as one block (the same participant keys for both theories: common random
+    numbers) on the short protocol."""
     exps = [ex.get(n)._replace(protocol=SHORT) for n in (first, second)]
     assert Config(**exps[0].config) == Config(**exps[1].config)
     assert exps[0].records == exps[1].records
-    keys = participant_keys(0, P)
+    keys = seeds.keys(PER_SEED)
+    n = len(keys)
     pops = [e.population(keys) for e in exps]
     params = jax.tree_util.tree_map(
-        lambda a, b: jnp.concatenate([jnp.broadcast_to(a, (P,) + jnp.shape(a)),
-                                      jnp.broadcast_to(b, (P,) + jnp.shape(b))]),
+        lambda a, b: jnp.concatenate([jnp.broadcast_to(a, (n,) + jnp.shape(a)),
+                                      jnp.broadcast_to(b, (n,) + jnp.shape(b))]),
         pops[0][0], pops[1][0])
     record = runner.TABLE_RECORDS + tuple(exps[0].records)
     r = runner.run_population(jnp.concatenate([keys, keys]), params, pops[0][1], n_strides,
                               record, config=exps[0].config)
     assert not r.fallen.any(), (first, second)
     df = r.table(SHORT)
-    out = {}
+    out = {s: {} for s in seeds.SEEDS}
     for j, name in enumerate((first, second)):
-        part = df[(df.participant >= j * P) & (df.participant < (j + 1) * P)]
-        out[name] = part.groupby("stride").median(numeric_only=True)
+        for seed, part in seeds.label(df, PER_SEED, offset=j * n).items():
+            out[seed][name] = part.groupby("stride").median(numeric_only=True)
     return out
 
 
@@ -228,8 +273,9 @@ N_REALIGN = 700     # 55 tied, ~645 split: the corrections' time constant is 200
 
 
 @pytest.mark.slow
-def test_symmetry_only_reaches_symmetry_unlike_energy():
-    runs = pair("classic-split-belt", "symmetry-only", N_LEARN)
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_symmetry_only_reaches_symmetry_unlike_energy(seed):
+    runs = pair("classic-split-belt", "symmetry-only", N_LEARN)[seed]
     sym, energy = runs["symmetry-only"], runs["classic-split-belt"]
     assert window(sym, "step_length_asymmetry", 0, 10) < -0.12          # the split's transient
     assert abs(window(sym, "step_length_asymmetry", 945, 1045)) < 0.01   # perfect symmetry
@@ -244,8 +290,9 @@ def energy_windows(m, end, width=50):
 
 
 @pytest.mark.slow
-def test_task_error_a_positive_asymmetry_with_non_monotonic_energy():
-    m = pair("task-error-a", "task-error-b", N_LEARN)["task-error-a"]
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_task_error_a_positive_asymmetry_with_non_monotonic_energy(seed):
+    m = pair("task-error-a", "task-error-b", N_LEARN)[seed]["task-error-a"]
     assert window(m, "step_length_asymmetry", 0, 10) < -0.12
     assert window(m, "step_length_asymmetry", 945, 1045) > 0.03          # positive, as in experiment
     e = energy_windows(m, 1045)
@@ -254,10 +301,11 @@ def test_task_error_a_positive_asymmetry_with_non_monotonic_energy():
 
 
 @pytest.mark.slow
-def test_task_error_b_reaches_symmetry_with_falling_energy():
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_task_error_b_reaches_symmetry_with_falling_energy(seed):
     # The paper's other weighting stops at substantially negative asymmetry; this one
     # (step length and step time) does not: it reaches symmetry (docs/beyond/rival-theories.md).
-    m = pair("task-error-a", "task-error-b", N_LEARN)["task-error-b"]
+    m = pair("task-error-a", "task-error-b", N_LEARN)[seed]["task-error-b"]
     assert window(m, "step_length_asymmetry", 0, 10) < -0.12
     assert abs(window(m, "step_length_asymmetry", 945, 1045)) < 0.01
     e = energy_windows(m, 1045)
@@ -265,9 +313,37 @@ def test_task_error_b_reaches_symmetry_with_falling_energy():
     assert e[-1] < e.min() + 0.002                                      # ... and does not rise again
 
 
+@functools.lru_cache(maxsize=None)
+def single(name, n_strides):
+    """Per-stride medians of one theory at each seed (seeds.PER_SEED participants each) on
+    the short protocol: ``{seed: DataFrame indexed by stride}``."""
+    e = ex.get(name)._replace(protocol=SHORT)
+    _, tables = seeds.run(e, n_strides=n_strides)
+    return {seed: df.groupby("stride").median(numeric_only=True) for seed, df in tables.items()}
+
+
 @pytest.mark.slow
-def test_proprioceptive_realignment():
-    runs = pair("proprioceptive-realignment-50", "proprioceptive-realignment-100", N_REALIGN)
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_methods_task_error_settles_short_of_symmetry_with_falling_energy(seed):
+    """The Methods' task error (E = s_hat_common - s_bar on the mid-stance state, equal
+    weights): the paper's second weighting, "monotonic energy decrease ... a steady state
+    with substantial negative step length asymmetry" (docs/beyond/rival-theories.md). The
+    energy falls by ~0.05 and then creeps up by up to ~0.002 late in the split at some
+    seeds: asserted as a fall that ends within 10% of its size above its minimum."""
+    m = single("task-error-state", N_LEARN)[seed]
+    assert window(m, "step_length_asymmetry", 0, 10) < -0.12
+    end = window(m, "step_length_asymmetry", 945, 1045)
+    assert end < -0.02                                                  # negative ...
+    assert abs(window(m, "step_length_asymmetry", 845, 945) - end) < 0.01   # ... and settled
+    e = energy_windows(m, 1045)
+    assert e[-1] < e[0] - 0.03                                          # energy falls ...
+    assert e[-1] < e.min() + 0.1 * (e[0] - e.min())                     # ... nearly monotonically
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_proprioceptive_realignment(seed):
+    runs = pair("proprioceptive-realignment-50", "proprioceptive-realignment-100", N_REALIGN)[seed]
     end = {}
     for name, m in runs.items():
         on_tied = (m.v_belt1 == m.v_belt2).to_numpy()

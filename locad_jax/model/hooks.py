@@ -203,12 +203,17 @@ class Cost(NamedTuple):
       outs: the stride's :class:`~locad_jax.model.walker.StepOut` of (2,) arrays.
       midstance: (2, 5) the mid-stance states the two steps reach.
       sensing: the sensing component's state after the stride.
+      schedule: the belt schedule (None where a caller has none).
+      stance_time: (2,) stance times on belt 1 and belt 2 in this stride (belt 1's from
+        the previous stride's last half step, or this stride's at its first stride).
     """
 
     outs: object
     midstance: jnp.ndarray
     sensing: object
     config: object
+    schedule: object = None
+    stance_time: jnp.ndarray = None
 
 
 class Learn(NamedTuple):

@@ -165,6 +165,13 @@ def walk(s, p_try, t, params: Params, z_velocity, schedule, config: Config):
     return s, outs
 
 
+def stance_times(prev_t2, outs):
+    """(2,) stance times on belt 1 (the previous stride's last half step ``prev_t2`` and
+    this stride's first) and belt 2 (the odd step's second half and the even step's first)."""
+    return jnp.stack([prev_t2 + outs.first_half_time[0],
+                      outs.second_half_time[0] + outs.first_half_time[1]])
+
+
 def sensed_cost(J, z_mult, z_add, params):
     """The cost the learner senses: ``J (1 + s_mult z_mult) + s_add z_add``."""
     return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
@@ -204,8 +211,11 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
             call(c, "update", after)
     # 7. Cost, as sensed.
     sensing = config.one("sensing")
+    stance = stance_times(carry.prev_t2, outs)
     J_true = call(config.one("objective"), "cost",
-                  Cost(outs, outs.state_next, states[sensing.name], config))
+                  Cost(outs, outs.state_next, states[sensing.name], config, schedule,
+                       jnp.where(jnp.isfinite(stance), stance,
+                                 outs.second_half_time[1] + outs.first_half_time[0])))
     J = sensed_cost(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
@@ -227,8 +237,6 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                        fall_stride=jnp.where(first, i, carry.fall_stride),
                        fall_cause=jnp.where(first, cause, carry.fall_cause))
 
-    stance = jnp.stack([carry.prev_t2 + outs.first_half_time[0],
-                        outs.second_half_time[0] + outs.first_half_time[1]])
     rec = dict(
         t_start=carry.t, t_end=t_end, state=carry.s, p_good=p_good, p_try=p_try, J=J,
         f_energy=walker.energy_rate(outs.energy, outs.step_time),

@@ -488,14 +488,9 @@ def internal_model_at_gait(key, p=C.DEFAULT_P, v_belts=(-0.35, -0.35), params: P
     return InternalModel(A, B, F, G, lin.Mx, lin.Mp, gait, grad)
 
 
-def tied_kinematics(speeds=task_error.TIED_SPEEDS, n_strides: int = 150):
-    """(len(speeds), 3) steady tied-belt kinematics of the default controller.
-
-    Walks ``n_strides`` strides at each speed (belts at ``-v``) from the
-    release's initial state with the default controller ``p`` (no learning,
-    no exploration, no noise) and returns the last stride's kinematics
-    averaged over its two steps.
-    """
+def _tied_steady(speeds, n_strides, measure):
+    """``measure(outs, v)`` of the last of ``n_strides`` strides of the default controller
+    walking on tied belts at each speed ``v`` (no learning, no exploration, no noise)."""
     params = as_arrays(Params())
     p = jnp.asarray(C.DEFAULT_P, jnp.float64)
     v = jnp.asarray(speeds, jnp.float64)
@@ -504,16 +499,36 @@ def tied_kinematics(speeds=task_error.TIED_SPEEDS, n_strides: int = 150):
     one = sch.BeltSchedule(schedules.t[0], schedules.v[0])
     cfg = resolve(Config(n_strides=1), one, params)
 
-    def steady(schedule):
+    def steady(schedule, speed):
         c0 = strides.init_carry(schedule, cfg, params=params)
 
         def body(c, _):
             s, t, states = c
             s, outs, states, _ = strides.walk_stride(s, p, t, params, jnp.zeros(2), schedule,
                                                      cfg, states)
-            return (s, outs.t_midstance[1], states), task_error.features(outs, outs.state_next)
+            return (s, outs.t_midstance[1], states), measure(outs, speed)
 
         _, f = jax.lax.scan(body, (c0.s, c0.t, c0.states), None, length=n_strides)
-        return f[-1].mean(axis=0)
+        return f[-1]
 
-    return np.asarray(compiler.jit(jax.vmap(steady))(schedules))
+    return np.asarray(compiler.jit(jax.vmap(steady))(schedules, v))
+
+
+def tied_kinematics(speeds=task_error.TIED_SPEEDS, n_strides: int = 150):
+    """(len(speeds), 3) steady tied-belt kinematics of the default controller.
+
+    Walks ``n_strides`` strides at each speed (belts at ``-v``) from the
+    release's initial state with the default controller ``p`` (no learning,
+    no exploration, no noise) and returns the last stride's kinematics
+    averaged over its two steps.
+    """
+    return _tied_steady(speeds, n_strides,
+                        lambda outs, v: task_error.features(outs, outs.state_next).mean(axis=0))
+
+
+def tied_states(speeds=task_error.TIED_SPEEDS, n_strides: int = 400):
+    """(len(speeds), 2, 4) steady tied-belt mid-stance states of the default controller
+    (:data:`~locad_jax.model.components.task_error.STATE_FEATURES`) that its odd and even
+    steps reach, walked as :func:`tied_kinematics`."""
+    return _tied_steady(speeds, n_strides, lambda outs, v: task_error.state_features(
+        outs.state_next, jnp.stack([-v, -v])))

@@ -89,7 +89,10 @@ def summary(exp, df, wall, participants, n_strides, fallen, fall_stride, details
     per-phase headline measures, then ``warnings``."""
     falls = (falls_text(fallen, fall_stride) if not len(details)
              else f"falls: {int(np.sum(fallen))} of {len(fallen)}")
-    lines = [f"{exp.name} ({exp.alias or 'user'}, {exp.figure}): {participants} participants x "
+    from .experiments import REGISTRY
+
+    origin = exp.alias or ("beyond the release" if REGISTRY.get(exp.name) == exp else "user")
+    lines = [f"{exp.name} ({origin}, {exp.figure}): {participants} participants x "
              f"{n_strides} strides in {wall:.1f} s, {falls}"]
     lines += falls_lines(list(details))
     col, name, fmt = (("stride_frequency_hz", "stride frequency (Hz)", "{:.4f}") if exp.tied else

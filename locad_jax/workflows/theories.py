@@ -25,6 +25,7 @@ class Theory(NamedTuple):
 
 
 _TASK_ERROR = {"objective": "task_error", "sensing": "observer"}
+_STATE_ERROR = {"objective": "state_error", "sensing": "observer"}
 _NO_LEARNING = {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate": 0.0}
 
 
@@ -51,6 +52,11 @@ THEORIES = {
         _TASK_ERROR,
         {"nominal_energy": 0.0, "task_error.weight_speed": 0.0, "task_error.weight_length": 1.0,
          "task_error.weight_time": 1.0}, ("common_speed",)),
+    "task-error-state": Theory(
+        "kinematic task error alone as the Methods define it, E = s_hat_common - s_bar: the "
+        "mid-stance state (lab position, belt- and lab-frame velocity, running sum), equal "
+        "weights, at the eq. 11 common-speed estimate (Fig. 8b-c)", _STATE_ERROR,
+        {"nominal_energy": 0.0}, ("common_speed",)),
     **{f"proprioceptive-realignment-{pc}": Theory(
         f"learner off, {pc}% proprioceptive recalibration by the eqs. 10-11 observer (Fig. 9)",
         {"sensing": "observer"}, {**_NO_LEARNING, "observer.recalibration": pc / 100},

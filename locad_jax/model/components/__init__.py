@@ -32,5 +32,5 @@ BUILTIN = (
     *DEVICES[:3], swing.COMPONENT, explicit.COMPONENT,
     sensing.VELOCITY_NOISE, sensing.OBSERVER,
     objectives.ENERGY_SYMMETRY, objectives.ENERGY, objectives.SYMMETRY, objectives.TASK_ERROR,
-    DEVICES[3], pacing.METRONOME,
+    DEVICES[3], pacing.METRONOME, objectives.STATE_ERROR,
 )

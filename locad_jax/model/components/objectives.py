@@ -11,6 +11,9 @@ from tied-belt kinematics at the observer's common-speed estimate (it needs
 the ``observer`` sensing component).
 """
 
+import jax.numpy as jnp
+
+from .. import schedule as sch
 from ..component import Component
 from ..walker import energy_rate
 from . import task_error as _te
@@ -47,7 +50,24 @@ SYMMETRY = _stateless("symmetry", lambda o, p: SYMMETRY_SCALE * symmetry_cost(o.
 TASK_ERROR = Component(
     "task_error", "objective", params=_te.TaskErrorParams,
     hooks={"cost": lambda state, inputs, params: (state, _te.error(
-        inputs.outs, inputs.midstance, inputs.sensing.v_common, params.task_error))},
+        inputs.outs, inputs.midstance, inputs.sensing.v_common, params.task_error,
+        inputs.stance_time))},
     requires=("observer",),
     doc="kinematic task error at the observer's common-speed estimate (Fig. 8b-c)",
+)
+
+
+def _state_error(state, inputs, params):
+    # the odd step reaches mid-stance on belt 2, the even step on belt 1
+    t = inputs.outs.t_midstance
+    v = jnp.stack([sch.speed(inputs.schedule, t[0], 1), sch.speed(inputs.schedule, t[1], 0)])
+    return state, _te.state_error(inputs.midstance, v, inputs.sensing.v_common,
+                                  params.state_error)
+
+
+STATE_ERROR = Component(
+    "state_error", "objective", params=_te.StateErrorParams, hooks={"cost": _state_error},
+    requires=("observer",),
+    doc="the Methods' task error: the mid-stance state against the tied state at the "
+        "observer's common-speed estimate (Fig. 8b-c)",
 )

@@ -206,6 +206,10 @@ _ALL += [
     for w, what in [("a", "weighting a: mid-stance speed"),
                     ("b", "weighting b: step length and step time")]
 ] + [
+    _rival("task-error-state", "Fig. 8b-c", "classic split belt, the Methods' task error alone: "
+           "the mid-stance state against the tied state at the eq. 11 common-speed estimate "
+           "(chosen: a_common 0.1/step, equal weights, scale 1)", "task-error-state"),
+] + [
     _rival(f"proprioceptive-realignment-{pc}", "Fig. 9", f"classic split belt, learner off, "
            f"{pc}% proprioceptive recalibration (eqs. 10-11; chosen: a_common 0.1/step, a_dv "
            "0.005/stride)", f"proprioceptive-realignment-{pc}")

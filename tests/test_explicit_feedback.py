@@ -10,8 +10,9 @@ from locad_jax.model import constants as C
 from locad_jax.workflows import experiments as ex
 from locad_jax.model.components import explicit
 from locad_jax.workflows import protocols as pr
-from locad_jax.workflows import runner
 from locad_jax.analysis import explicit_feedback as ef
+
+import seeds
 
 KEY = jax.random.key(3)
 TIED, FAST, SLOW = pr.TIED, pr.FAST, pr.SLOW
@@ -135,71 +136,72 @@ def test_window_derives_from_the_protocol_phases():
         ramped.span(ex.EXPLICIT_LABEL)
 
 
-# --- the paper's claims (Fig. 10c-d), 16 participants per protocol ----------------
-
-P = 16
-
+# --- the paper's claims (Fig. 10c-d), at three seeds ---------------------------------------
 
 #: Strides: through 5 min after protocol 2's feedback (about stride 2700).
 N_CLAIMS = 2800
+PROTOCOLS = ("explicit-feedback-0", "explicit-feedback-1", "explicit-feedback-2")
 
 
 @pytest.fixture(scope="module")
-def populations(tmp_path_factory):
-    """Protocols 0 and 2 from Python, protocol 1 from the command line (its table)."""
+def populations():
+    """{seed: {protocol: table}}: seeds.PER_SEED participants per seed and protocol."""
+    runs = {name: seeds.run(ex.get(name), n_strides=N_CLAIMS)[1] for name in PROTOCOLS}
+    return {seed: {name: runs[name][seed] for name in PROTOCOLS} for seed in seeds.SEEDS}
+
+
+@pytest.fixture(scope="module")
+def command_line_table(tmp_path_factory):
+    """Protocol 1's table as ``locad run`` writes it."""
     import pandas as pd
 
     from locad_jax import cli
 
-    out = {}
-    for name in ("explicit-feedback-0", "explicit-feedback-2"):
-        e = ex.get(name)
-        out[name] = runner.run(e, P, 0, N_CLAIMS).table(e.protocol)
     d = tmp_path_factory.mktemp("ef1")
-    assert cli.main(["run", "explicit-feedback-1", "--participants", str(P), "--strides",
+    assert cli.main(["run", "explicit-feedback-1", "--participants", "4", "--strides",
                      str(N_CLAIMS), "--quiet", "--out", str(d)]) == 0
-    out["explicit-feedback-1"] = pd.read_parquet(d / "strides.parquet")
-    return out
+    return pd.read_parquet(d / "strides.parquet")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_table_labels_the_feedback_strides(populations, name):
-    df = populations[name]
-    on = df.explicit_correction != 0
-    np.testing.assert_array_equal(on.to_numpy(), (df.phase == ex.EXPLICIT_LABEL).to_numpy())
-    a, b = ef.window_s(ex.get(name).protocol)
-    t = df[df.phase == ex.EXPLICIT_LABEL].time_s
-    assert t.min() >= a and t.max() < b and on.groupby(df.participant).sum().min() > 100
+def test_table_labels_the_feedback_strides(populations, command_line_table, name):
+    for df in (populations[0][name],) + ((command_line_table,) if name.endswith("1") else ()):
+        on = df.explicit_correction != 0
+        np.testing.assert_array_equal(on.to_numpy(), (df.phase == ex.EXPLICIT_LABEL).to_numpy())
+        a, b = ef.window_s(ex.get(name).protocol)
+        t = df[df.phase == ex.EXPLICIT_LABEL].time_s
+        assert t.min() >= a and t.max() < b and on.groupby(df.participant).sum().min() > 100
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_nearer_symmetry_while_on(populations, name):
+def test_nearer_symmetry_while_on(populations, name, seed):
     """The walked asymmetry is nearer symmetry while the module is on (its immediate
     correction; progress is the next test's)."""
-    s = ef.summary(populations[name], populations["explicit-feedback-0"],
+    s = ef.summary(populations[seed][name], populations[seed]["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
     assert abs(s.loc["before (last 30 s)", "closer"]) < 1e-3   # the same up to the switch-on
     assert s.loc["on: first 60 s", "closer"] > 0.01
     assert s.loc["on: whole window", "closer"] > 0.003
 
 
-def _implicit(populations, name):
-    return ef.implicit_summary(populations[name], populations["explicit-feedback-0"],
-                               ex.get(name).protocol)
+def _implicit(tables, name):
+    return ef.implicit_summary(tables[name], tables["explicit-feedback-0"], ex.get(name).protocol)
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="does not hold: while the module is on (gain 0.2) the "
                    "implicit part progresses at 0.73 of protocol 0's rate (protocol 1's belts, "
                    "8 participants; docs/beyond/explicit-feedback.md)")
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_faster_progress_toward_symmetry_while_on(populations, name):
+def test_faster_progress_toward_symmetry_while_on(populations, name, seed):
     """The paper: faster progress toward symmetry while the module is on. Progress is
     the implicit part's (:func:`explicit_feedback.progress`: the change per stride of
     the asymmetry of the learner's own nominal step lengths), not the module's offset."""
-    s = _implicit(populations, name)
+    s = _implicit(populations[seed], name)
     assert s["progress_0"] > 0 and s["progress_with"] > s["progress_0"], s
 
 
@@ -207,25 +209,26 @@ def test_faster_progress_toward_symmetry_while_on(populations, name):
 @pytest.mark.xfail(strict=True, reason="does not hold: at the window's end the implicit "
                    "part is 0.021 behind protocol 0's (gain 0.2, protocol 1, 8 participants, "
                    "paired p = 2e-10; docs/beyond/explicit-feedback.md)")
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_without_degrading_implicit_learning(populations, name):
+def test_without_degrading_implicit_learning(populations, name, seed):
     """The paper: the module acts "without degrading the implicit learner's
     performance": at the window's end the implicit part is not significantly behind
     protocol 0's (the same participants; one-sided paired t-test at 5%)."""
-    s = _implicit(populations, name)
+    s = _implicit(populations[seed], name)
     assert s["deficit_p"] >= 0.05, s
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["explicit-feedback-1", "explicit-feedback-2"])
-def test_gain_is_lost_when_feedback_is_removed(populations, name):
+def test_gain_is_lost_when_feedback_is_removed(populations, name, seed):
     """The paper: back approximately to where protocol 0 is. The model keeps none of
     the gain; it returns *farther* from symmetry than protocol 0 (the implicit learner
     learned less while the module reduced its cost; docs/beyond/explicit-feedback.md)
     and converges toward protocol 0 afterwards."""
-    s = ef.summary(populations[name], populations["explicit-feedback-0"],
+    s = ef.summary(populations[seed][name], populations[seed]["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
     assert s.loc["off: 30-120 s", "closer"] < 0   # none of the gain retained
     assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
-    # all participants walk
-    assert not populations[name].fallen.any()
+    assert not populations[seed][name].fallen.any()   # all participants walk

@@ -5,6 +5,7 @@ even steps, so on their tied belts ``step_length_asymmetry`` is
 ``(D_loaded - D_unloaded) / (D_loaded + D_unloaded)`` (see docs/beyond/foot-mass.md).
 """
 
+import functools
 import os
 
 import jax
@@ -18,13 +19,14 @@ from locad_jax import cli
 from locad_jax.model import controller
 from locad_jax.workflows import experiments
 from locad_jax.workflows import measures
-from locad_jax.workflows import runner
 from locad_jax.model import constants as C
 from locad_jax.workflows import protocols as pr
 from locad_jax.model import schedule as sch
 from locad_jax.model.components import swing
 from locad_jax.model import walker
 from locad_jax.model.params import as_arrays, replace_params, validate_params
+
+import seeds
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TIED = pr.Protocol([pr.Phase(120, -0.35, -0.35, "tied")]).schedule()
@@ -190,19 +192,22 @@ def _windows(df):
     return w
 
 
-@pytest.fixture(scope="module")
-def claims():
-    out = {}
-    for name in ("foot-mass", "foot-mass-symmetry"):
-        exp = experiments.get(name)
-        out[name] = _windows(runner.run(exp, 16, 0).table(exp.protocol))
-    return out
+@functools.lru_cache(maxsize=None)
+def claims(name, seed):
+    """Phase windows of ``name`` at ``seed`` (seeds.PER_SEED participants, one population)."""
+    return _windows(_tables(name)[seed])
+
+
+@functools.lru_cache(maxsize=None)
+def _tables(name):
+    return seeds.run(experiments.get(name))[1]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
-def test_added_mass_jumps_negative_then_adapts_toward_symmetry(claims, name):
-    w = claims[name]
+def test_added_mass_jumps_negative_then_adapts_toward_symmetry(name, seed):
+    w = claims(name, seed)
     assert abs(w["baseline"]["late"]) < 2e-3
     a = w["adaptation"]
     assert a["first"] < -0.05 and a["early"] < -0.05, a
@@ -212,8 +217,41 @@ def test_added_mass_jumps_negative_then_adapts_toward_symmetry(claims, name):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
 @pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
-def test_removal_jumps_to_the_opposite_side_then_de_adapts(claims, name):
-    w = claims[name]["post-adaptation"]
+def test_removal_jumps_to_the_opposite_side_then_de_adapts(name, seed):
+    w = claims(name, seed)["post-adaptation"]
     assert w["first"] > 0.01 and w["early"] > 0.02, w
     assert abs(w["late"]) < 0.25 * w["early"], w
+
+
+@pytest.mark.slow
+def test_a_self_consistent_landing_does_not_exist_at_the_experiments_mass():
+    """Where the coasting foot meets the leading leg (analysis/foot_mass.py): at the default
+    mass the planned landing (roots beyond the mid-stance pass); 2% heavier, a landing far
+    shorter than the swing model's; 10% heavier (the experiments' added mass), none: the
+    foot never gets ahead of the leg's landing point (docs/beyond/foot-mass.md)."""
+    from locad_jax.analysis import foot_mass as fm
+
+    base = fm.landing(0.0)
+    assert abs(base.roots[-1] - base.theta_cmd) < 0.006 and base.mismatch == 0.0
+    assert 0.0 < base.lead < 0.1          # the default foot is barely ahead during the swing
+    two = fm.landing(0.02)
+    assert len(two.roots) == 2 and two.roots[-1] < two.theta_planned - 0.05
+    ten = fm.landing(0.1)
+    assert ten.roots == () and ten.mismatch > 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", seeds.SEEDS)
+def test_step_time_asymmetry_becomes_positive(seed):
+    """Fig. 2b: "step time asymmetry becomes positive" on loading, in the release's sign
+    (step_time_asymmetry_release, -(T_loaded - T_unloaded)/(sum) of stance times), which the
+    paper's figures come from; in eq. 9's sign, with the loaded leg as the fast one (the
+    convention under which step length asymmetry "becomes negative"), it is negative."""
+    df = _tables("foot-mass")[seed]
+    loaded = df[df.phase == "adaptation"]
+    s = np.sort(loaded.stride.unique())
+    early = loaded[loaded.stride.isin(s[5:50])].groupby("stride").median(numeric_only=True)
+    assert early.step_time_asymmetry_release.median() > 0.01
+    np.testing.assert_allclose(early.step_time_asymmetry, -early.step_time_asymmetry_release)

@@ -1,5 +1,5 @@
 """What the paper's figures claim about single runs, on small populations at the
-release's settings (slow: full protocols; run by CI)."""
+release's settings, at three seeds (slow: full protocols; run by CI)."""
 
 import functools
 
@@ -8,28 +8,31 @@ import pytest
 
 from locad_jax.analysis import measures as am
 from locad_jax.workflows import experiments as ex
-from locad_jax.workflows import runner
 
-pytestmark = pytest.mark.slow
-P = 4
+import seeds
+
+pytestmark = [pytest.mark.slow, pytest.mark.parametrize("seed", seeds.SEEDS)]
+P = 4   # participants per seed
 
 
 @functools.lru_cache(maxsize=None)
-def table(name, participants=P):
-    e = ex.get(name)
-    r = runner.run(e, participants, seed=0)
-    assert not r.fallen.any(), name
-    return r.table(e.protocol)
+def tables(name):
+    """{seed: table} of ``name``, P participants per seed, one population."""
+    return seeds.run(ex.get(name), P)[1]
 
 
-def phase(name, label, col="step_length_asymmetry"):
-    return am.phase_matrix(table(name), label, col)[0]
+def table(name, seed):
+    return tables(name)[seed]
 
 
-def test_classic_split_belt():
-    base = phase("classic-split-belt", "baseline")
-    adapt = phase("classic-split-belt", "adaptation")
-    post = phase("classic-split-belt", "post-adaptation")
+def phase(name, label, seed, col="step_length_asymmetry"):
+    return am.phase_matrix(table(name, seed), label, col)[0]
+
+
+def test_classic_split_belt(seed):
+    base = phase("classic-split-belt", "baseline", seed)
+    adapt = phase("classic-split-belt", "adaptation", seed)
+    post = phase("classic-split-belt", "post-adaptation", seed)
     first = am.initial_transient(adapt)
     assert np.all((first < -0.12) & (first > -0.2))              # about -0.15 right after the split
     assert np.all(am.plateau(adapt) > first + 0.15)               # rises during adaptation
@@ -38,29 +41,29 @@ def test_classic_split_belt():
     tau_adapt = am.time_constant(adapt, skip=10)
     tau_post = am.time_constant(post, skip=10)
     assert np.all(tau_post < tau_adapt)                           # de-adaptation is faster
-    e_base = phase("classic-split-belt", "baseline", "energy_rate")
-    e_adapt = phase("classic-split-belt", "adaptation", "energy_rate")
+    e_base = phase("classic-split-belt", "baseline", seed, "energy_rate")
+    e_adapt = phase("classic-split-belt", "adaptation", seed, "energy_rate")
     assert np.all(am.initial_transient(e_adapt) > 2 * am.plateau(e_base))   # energy up at the split
     assert np.all(am.plateau(e_adapt) < 0.7 * e_adapt[:, :50].max(axis=1))  # then down
 
 
-def test_pure_symmetry_converges_to_zero():
-    adapt = phase("classic-split-belt-pure-symmetry", "adaptation")
+def test_pure_symmetry_converges_to_zero(seed):
+    adapt = phase("classic-split-belt-pure-symmetry", "adaptation", seed)
     assert np.all(am.initial_transient(adapt) < -0.12)
     assert np.all(np.abs(am.plateau(adapt)) < 0.005)
 
 
-def test_no_learning_no_slow_change():
-    adapt = phase("no-learning-no-memory", "adaptation")
-    post = phase("no-learning-no-memory", "post-adaptation")
+def test_no_learning_no_slow_change(seed):
+    adapt = phase("no-learning-no-memory", "adaptation", seed)
+    post = phase("no-learning-no-memory", "post-adaptation", seed)
     # After the controller's fast transient (first 20 strides) nothing changes slowly.
     assert np.all(np.abs(am.plateau(adapt) - adapt[:, 20:40].mean(axis=1)) < 0.003)
     assert np.all(np.abs(am.initial_transient(post)) < 0.01)      # no after-effect
 
 
 @pytest.mark.parametrize("name", ["tied-speed-changes", "tied-speed-changes-no-learning"])
-def test_tied_speed_changes_fast_frequency_change(name):
-    df = table(name)
+def test_tied_speed_changes_fast_frequency_change(name, seed):
+    df = table(name, seed)
     base = am.phase_matrix(df, "baseline", "stride_frequency_hz")[0]
     f0 = am.plateau(base, 20)
     for label, sign in [("speed 1", -1), ("speed 3", +1), ("speed 5", +1), ("speed 7", -1)]:
@@ -72,10 +75,11 @@ def test_tied_speed_changes_fast_frequency_change(name):
         assert np.all(np.abs(fast) > 0.8 * np.abs(total)), label
 
 
-def test_exoskeleton_assistance_versus_resistance():
+def test_exoskeleton_assistance_versus_resistance(seed):
     out = {}
     for name in ("exo-positive", "exo-negative"):
-        m = table(name).groupby("stride")[["time_s", "stride_frequency_hz", "energy_rate"]].median()
+        m = table(name, seed).groupby("stride")[
+            ["time_s", "stride_frequency_hz", "energy_rate"]].median()
         pre = m[(m.time_s > 40) & (m.time_s < 50)].mean()
         end = m.iloc[-20:].mean()
         out[name] = pre, end
@@ -90,8 +94,8 @@ def test_exoskeleton_assistance_versus_resistance():
     assert ne.energy_rate > 1.2 * np_.energy_rate
 
 
-def test_larger_split_larger_transient_more_positive_asymmetry():
-    large = phase("leech-large", "adaptation 1")
-    small = phase("leech-small", "adaptation 1")
+def test_larger_split_larger_transient_more_positive_asymmetry(seed):
+    large = phase("leech-large", "adaptation 1", seed)
+    small = phase("leech-small", "adaptation 1", seed)
     assert np.all(am.initial_transient(large) < am.initial_transient(small) - 0.05)
     assert np.all(am.plateau(large) > am.plateau(small) + 0.01)

@@ -214,10 +214,12 @@ def test_stance_time_of_tied_walking_is_the_step_time():
     """The stance-time term's reference: a leg's stance lasts one step in tied walking."""
     import locad_jax as lj
 
-    res = lj.simulate(jax.random.key(0), Params(exploration=0.0), lj.make_schedule([[0, -0.35,
-                                                                                    -0.35]]),
+    quiet = Params(exploration=1e-9, learning_rate=0.0, memory_rate=0.0,
+                   memory_formation_rate=0.0)
+    res = lj.simulate(jax.random.key(0), quiet, lj.make_schedule([[0, -0.35, -0.35]]),
                       Config(n_strides=60, record=("stance_time", "step_time")))
     st, t = (np.asarray(res.records[k])[-1] for k in ("stance_time", "step_time"))
+    assert np.all(np.isfinite(st)) and np.all(t > 1.0)
     np.testing.assert_allclose(st, t.mean(), rtol=1e-6)
 
 

@@ -1,7 +1,9 @@
 """Sweep behind docs/beyond/periodic-exo.md (output: periodic-exo-sweep.jsonl).
 
 Run: python docs/beyond/periodic_exo_sweep.py > docs/beyond/periodic-exo-sweep.jsonl (about
-3 min of compile + 1-2 s per point on 2 cores). Each point: 16 participants, 400 strides, the
+3 min of compile + 1-2 s per point on 2 cores); with the argument ``lead``, the nominal lead
+moved off the heel strike instead (docs/beyond/periodic-exo.md, "A nominal lead off heel
+strike"). Each point: 16 participants, 400 strides, the
 periodic-exo protocol (30 s baseline, then impulses, initial phases uniform), last 100 strides.
 entrained_mean: participants whose mean stride period is within 0.5% of the impulse period and
 whose impulse phase is locked (|mean of exp(2 pi i phase)| > 0.9); phase: median over
@@ -14,11 +16,12 @@ from locad_jax.workflows import runner
 from locad_jax.workflows.experiments import Experiment
 N = 400; P = 16; T0 = 3.68
 prot = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline", None), pr.Phase(1000, -0.35, -0.35, "adaptation", None)], 3.0)
-def case(mag, off, gain, lr):
+def case(mag, off, gain, lr, lead=0.0):
     s = {'exo_periodic.magnitude': mag, 'exo_periodic.period': round(T0*(1+off), 4), 'exo_periodic.phase_gain': [gain, 0.0],
-         'exo_periodic.start_time': 30/0.3112}
+         'exo_periodic.start_time': 30/0.3112, 'exo_periodic.nominal_lead': round(0.92 + lead*T0*(1+off), 4)}
     if lr == 0: s.update(learning_rate=0.0, memory_rate=0.0, memory_formation_rate=0.0)
-    e = Experiment("t", "", "", "", prot, N, s, varied={"exo_periodic.phase": (0, 1)}, records=("impulse_phase",))
+    e = Experiment("t", "", "", "", prot, N, s, varied={"exo_periodic.phase": (0, 1)}, records=("impulse_phase",),
+                   config={"devices": ("exo_periodic",)})
     r = runner.run(e, P, 0, N); df = r.table(prot)
     T = s['exo_periodic.period']*0.31120
     sp = df.pivot(index="stride", columns="participant", values="stride_period").to_numpy()
@@ -26,11 +29,14 @@ def case(mag, off, gain, lr):
     w = slice(N-100, N)
     err = np.abs(np.nanmedian(sp[w], axis=0)/T - 1); errm = np.abs(np.nanmean(sp[w], axis=0)/T - 1)
     z = np.nanmean(np.exp(2j*np.pi*ph[w]), axis=0)
-    return dict(mag=mag, off=off, gain=gain, lr=lr, entrained=int(((err < 0.005) & (np.abs(z) > 0.9)).sum()), P=P,
+    return dict(mag=mag, off=off, gain=gain, lr=lr, lead=lead, entrained=int(((err < 0.005) & (np.abs(z) > 0.9)).sum()), P=P,
                 med_err=float(np.median(err)), entrained_mean=int(((errm < 0.005) & (np.abs(z) > 0.9)).sum()), max_err_mean=float(errm.max()), phase=float(np.median(np.angle(z)/(2*np.pi))),
                 R=float(np.median(np.abs(z))), fallen=int(np.asarray(r.fallen).sum()))
 cases = []
-for lr in (1.2e-4, 0):
+if sys.argv[1:] == ["lead"]:   # the nominal lead moved off heel strike (fraction of the period)
+    cases = [(0.01, off, 0.5, lr, lead) for lr in (1.2e-4, 0) for off in (-0.04, 0.04)
+             for lead in (-0.2, -0.1, 0.1, 0.2)]
+for lr in (1.2e-4, 0) if not cases else ():
     for off in (-0.04, 0.04):
         for mag in (0.005, 0.01, 0.02, 0.04):
             cases.append((mag, off, 0.5, lr))

@@ -172,6 +172,15 @@ def stance_times(prev_t2, outs):
                       outs.second_half_time[0] + outs.first_half_time[1]])
 
 
+def cost_inputs(outs, sensing, schedule, prev_t2, config) -> Cost:
+    """The objective's :class:`~locad_jax.model.hooks.Cost` of a stride (belt 1's stance
+    time from this stride's own halves where there is no previous stride, ``prev_t2`` NaN)."""
+    stance = stance_times(prev_t2, outs)
+    fallback = outs.second_half_time[1] + outs.first_half_time[0]
+    return Cost(outs, outs.state_next, sensing, config, schedule,
+                jnp.where(jnp.isfinite(stance), stance, fallback))
+
+
 def sensed_cost(J, z_mult, z_add, params):
     """The cost the learner senses: ``J (1 + s_mult z_mult) + s_add z_add``."""
     return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
@@ -211,11 +220,8 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
             call(c, "update", after)
     # 7. Cost, as sensed.
     sensing = config.one("sensing")
-    stance = stance_times(carry.prev_t2, outs)
     J_true = call(config.one("objective"), "cost",
-                  Cost(outs, outs.state_next, states[sensing.name], config, schedule,
-                       jnp.where(jnp.isfinite(stance), stance,
-                                 outs.second_half_time[1] + outs.first_half_time[0])))
+                  cost_inputs(outs, states[sensing.name], schedule, carry.prev_t2, config))
     J = sensed_cost(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
@@ -237,6 +243,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                        fall_stride=jnp.where(first, i, carry.fall_stride),
                        fall_cause=jnp.where(first, cause, carry.fall_cause))
 
+    stance = stance_times(carry.prev_t2, outs)
     rec = dict(
         t_start=carry.t, t_end=t_end, state=carry.s, p_good=p_good, p_try=p_try, J=J,
         f_energy=walker.energy_rate(outs.energy, outs.step_time),

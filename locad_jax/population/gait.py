@@ -52,7 +52,6 @@ from ..model import schedule as sch
 from ..model import stride as strides
 from ..model.components import learner, task_error
 from ..model.config import Config, is_concrete, resolve
-from ..model.hooks import Cost
 from ..model.params import Params, as_arrays
 from ..numerics import compiler
 from . import loop
@@ -142,7 +141,8 @@ def _x_map(x, p, schedule, params, config, t):
                                                   config, fresh.states)
     obj = config.one("objective")
     _, J = obj.call("cost", states.get(obj.name, ()),
-                    Cost(outs, outs.state_next, states[config.sensing], config), params)
+                    strides.cost_inputs(outs, states[config.sensing], schedule, fresh.prev_t2,
+                                        config), params)
     return s_next[1:], J
 
 

@@ -135,9 +135,11 @@ def test_run_ending_before_the_perturbation(capsys, tmp_path, short):
 @pytest.mark.slow
 def test_compare_classic_split_belt_end_to_end(tmp_path):
     """The paper's Figs. 2a/8a argument in one command: energy theories adapt to positive
-    asymmetry and lower energy; symmetry alone ends nearer zero."""
+    asymmetry and lower energy; symmetry alone ends nearer zero. (Every theory runs in the
+    short protocol's comparison; the rival theories' claims are tests of their own.)"""
     out = tmp_path / "classic"
     rc = cli.main(["compare", "classic-split-belt", "--participants", "4", "--quiet",
+                   "--theories", "energy,energy-plus-symmetry,symmetry",
                    "--out", str(out), "--no-compile-cache"])
     assert rc == 0
     df = pd.read_csv(out / "compare.csv").set_index("theory")

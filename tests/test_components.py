@@ -219,11 +219,14 @@ def test_half_step_interpolant_is_the_legendre_series_through_the_nodes(n):
     u = np.linspace(-1.0, 1.0, 9)
 
     def atol(matrix):
-        # Rounding bound of the power series on [-1, 1]: each coefficient is an inner
-        # product of n terms and Horner's rule sums n terms, so both errors are at most
-        # about n eps times the sum of |f_i| |matrix_ij| over i and j (|u| <= 1); the
-        # Legendre reference (a least-squares fit, Clenshaw) is far more accurate.
-        return n * np.finfo(float).eps * float((np.abs(f) @ np.abs(matrix)).sum())
+        # Rounding bound of the power series on [-1, 1] (Higham, Accuracy and Stability,
+        # 3.1 and 5.1): each coefficient is an inner product of n terms (error <= gamma_n
+        # = n eps times sum_i |f_i| |matrix_ij|) and Horner's rule over n coefficients adds
+        # gamma_2n times sum_j |c_j| |u|^j, so together at most 3 n eps times the sum of
+        # |f_i| |matrix_ij| over i and j (|u| <= 1); the Legendre reference (a
+        # least-squares fit, Clenshaw) is far more accurate. (n eps alone is exceeded by
+        # 1% on some x86-64 CPUs.)
+        return 3 * n * np.finfo(float).eps * float((np.abs(f) @ np.abs(matrix)).sum())
 
     np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, f @ rate),
                                np.polynomial.legendre.legval(u, leg), rtol=0, atol=atol(rate))

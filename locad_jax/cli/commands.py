@@ -346,6 +346,13 @@ def cmd_components(args):
             print(f"  {c.name:18s} {c.doc}{group}")
 
 
+def cmd_selftest(args):
+    compile_cache(args)
+    from ..tools import selftest
+
+    return selftest.run()
+
+
 def cmd_experiments(args):
     from ..workflows import experiments
 

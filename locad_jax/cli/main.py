@@ -78,6 +78,10 @@ def parser() -> argparse.ArgumentParser:
     d = command("docs", commands.cmd_docs, "print a reference page: the file formats, the "
                 "table's columns, the theories (the same text as the project's documentation)")
     d.add_argument("page", choices=commands.DOC_PAGES, help="the page")
+    command("selftest", commands.cmd_selftest, "check that this machine computes the "
+            "development machine's numbers: a small fixed population of two experiments "
+            "against the fingerprint shipped in the package; exit 0 when bitwise identical, "
+            "else 1 with the largest difference per column", parents=[jax_opts])
     command("components", commands.cmd_components, "list the model's components by slot "
             "(select one with --with NAME or an experiment's [config])")
     r = command("run", commands.cmd_run, "simulate an experiment for a population",

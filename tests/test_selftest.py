@@ -1,0 +1,40 @@
+"""``locad selftest``: the fingerprint's comparison, and the shipped fingerprint against
+the current code on the machine that made it."""
+
+import numpy as np
+import pytest
+
+from locad_jax import cli
+from locad_jax.tools import selftest
+
+
+def test_differences_are_bitwise_per_column():
+    ref = {"e": {"a": np.array([[1.0, np.nan]]), "b": np.array([[2.0, 3.0]])}}
+    same = {"e": {"a": np.array([[1.0, np.nan]]), "b": np.array([[2.0, 3.0]])}}
+    assert selftest.differences(same, ref) == []
+    off = {"e": {"a": np.array([[1.0, np.nan]]), "b": np.array([[2.0, 3.0 + 3e-12]])}}
+    (name, col, d, rel), = selftest.differences(off, ref)
+    assert (name, col) == ("e", "b") and d == pytest.approx(3e-12, rel=1e-3)
+    assert rel == pytest.approx(1e-12, rel=1e-3)
+
+
+def test_shipped_fingerprint_is_complete_and_exact():
+    ref = selftest.load()
+    assert set(ref["cases"]) == {n for n, _ in selftest.CASES}
+    for cols in ref["cases"].values():
+        assert set(cols) == set(selftest.COLUMNS)
+        assert all(a.shape[0] == selftest.PARTICIPANTS and np.isfinite(a).all()
+                   for a in cols.values())
+
+
+@pytest.mark.slow
+def test_selftest_command(capsys):
+    """On the machine (CPU and JAX) that made the fingerprint: bitwise identical, exit 0.
+    Elsewhere the command still runs and says how far off it is, naming both machines."""
+    rc = cli.main(["selftest", "--quiet", "--no-compile-cache"])
+    out = capsys.readouterr().out
+    assert "reference: " in out and "this machine: " in out
+    if selftest.machine() == selftest.load()["machine"]:
+        assert rc == 0 and out.rstrip().endswith("bitwise identical")
+    else:
+        assert rc in (0, 1) and ("bitwise identical" in out or "largest difference" in out)

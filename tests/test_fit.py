@@ -234,3 +234,74 @@ def test_locad_fit_writes_json_table_and_figure(lr_fit, tmp_path, capsys, monkey
     assert 1000 < (out / "fit.png").stat().st_size < 300_000
     assert not list(out.glob(".tmp*"))
     assert "learning_rate: group" in capsys.readouterr().out
+
+
+# --- observations aligned to a phase or a time (issue 23, item 1) -----------------------
+
+@pytest.fixture(scope="module")
+def speed_changes():
+    """tied-speed-changes, its stride timing and one participant's table."""
+    from locad_jax.workflows import runner
+
+    e = experiments.get("tied-speed-changes")
+    return e, fitting.stride_times(e), runner.run(e, 1, 0).table(e.protocol)
+
+
+def _aligned(rows):
+    return pd.DataFrame(rows).assign(step_length_asymmetry=0.01)
+
+
+def test_phase_aligned_rows_are_the_tables_strides(speed_changes, tmp_path):
+    """Windows as labs record them (the last strides of one phase, the first of the next),
+    read from a file: each row lands on the stride the table labels so."""
+    e, times, table = speed_changes
+    rows = [{"participant": p, "phase": ph, "phase_stride": k} for p in ("a", "b")
+            for ph, ks in (("baseline", range(-6, 0)), ("speed 1", range(6)),
+                           ("speed 3", range(-3, 3))) for k in ks]
+    obs = fitting.load_observed(_write(tmp_path, "w.csv", _aligned(rows)), e)
+    want = []
+    for ph, ks in (("baseline", range(-6, 0)), ("speed 1", range(6)), ("speed 3", range(-3, 3))):
+        st = table[table.phase == ph].stride.to_numpy()
+        want += sorted(st[k] for k in ks)
+    got = obs[obs.participant == "a"].stride.tolist()
+    assert got == sorted(want) and obs[obs.participant == "b"].stride.tolist() == got
+
+
+def test_time_aligned_rows_take_the_stride_under_way(speed_changes):
+    e, times, table = speed_changes
+    t = table.time_s.to_numpy()
+    obs = _aligned({"participant": 0, "time_s": [t[0], t[5] + 1e-6, t[400] - 1e-6,
+                                                  t[999]]}).assign(source_row=range(1, 5))
+    assert fitting.align(obs, e, times=times).stride.tolist() == [0, 5, 399, 999]
+
+
+@pytest.mark.parametrize("rows, match", [
+    ({"participant": 0, "phase": "speed 9", "phase_stride": 0},
+     r"^w\.csv: column 'phase': 'speed 9' in row 1 is not a phase of experiment "
+     r"'tied-speed-changes' \(its phases: baseline, speed 1, "),
+    ({"participant": 0, "phase": "speed 1", "phase_stride": 100000},
+     r"^w\.csv: column 'phase_stride': 100000 in row 1 is beyond phase 'speed 1', which has "
+     r"\d+ strides \(0 to \d+, or -\d+ to -1 from its end\)$"),
+    ({"participant": 0, "phase": "speed 1", "phase_stride": 1.5},
+     r"^w\.csv: column 'phase_stride' must hold integers, got 1\.5 in row 1$"),
+    ({"participant": 0, "time_s": -3.0},
+     r"^w\.csv: column 'time_s': -3\.0 in row 1 is not a time within experiment "
+     r"'tied-speed-changes' \(0 to \d+\.\d s\)$"),
+])
+def test_alignment_errors_name_file_row_and_column(speed_changes, tmp_path, rows, match):
+    e, times, _ = speed_changes
+    path = _write(tmp_path, "w.csv", _aligned([rows] * 12))
+    with pytest.raises(ValueError, match=match.replace("w\\.csv", ".*w\\.csv")):
+        fitting.load_observed(path, e)
+
+
+def test_rows_without_a_stride_need_an_alignment_and_the_experiment(tmp_path):
+    path = _write(tmp_path, "w.csv", _aligned([{"participant": 0, "phase": "baseline",
+                                                "phase_stride": 0}] * 12))
+    with pytest.raises(ValueError, match=r"w\.csv: rows aligned by phase\+phase_stride or "
+                                         r"time_s need the experiment \(--experiment\)"):
+        fitting.load_observed(path)
+    bare = _write(tmp_path, "b.csv", _aligned([{"participant": 0}] * 12))
+    with pytest.raises(ValueError, match=r"b\.csv: column 'stride' is missing \(each row needs "
+                                         r"its stride: stride or phase\+phase_stride or time_s"):
+        fitting.load_observed(bare, experiments.get("tied-speed-changes"))

@@ -304,7 +304,7 @@ def cmd_fit(args):
     if unknown:
         raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
     exp = find(args.experiment)
-    observed = fitting.load_observed(args.observed)
+    observed = fitting.load_observed(args.observed, exp)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:

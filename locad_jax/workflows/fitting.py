@@ -60,8 +60,13 @@ from .measures import step_length_asymmetry
 
 #: Fewest valid strides a participant needs in the observed table.
 MIN_STRIDES = 10
-#: The table's columns that must be present.
-REQUIRED = ("participant", "stride", "step_length_asymmetry")
+#: The table's columns that must be present, besides a stride's alignment.
+REQUIRED = ("participant", "step_length_asymmetry")
+#: How an observed row names its stride (one of them): the 0-based ``stride`` index; a
+#: ``phase`` label of the experiment and ``phase_stride`` (0: the phase's first stride,
+#: negative: counted from its end, -1 its last); or ``time_s``, seconds from the
+#: protocol's start, matched to the stride under way at that time.
+ALIGNMENTS = (("stride",), ("phase", "phase_stride"), ("time_s",))
 #: Column added to the observations: each one's row in the file (1-based, header not
 #: counted), for messages.
 ROW = "source_row"
@@ -77,12 +82,14 @@ INTERVAL = ("95% basic bootstrap over participants of the per-participant fits: 
 
 # --- Observed data ---------------------------------------------------------------
 
-def load_observed(path):
+def load_observed(path, experiment=None):
     """Observed curves from a CSV (or Parquet) file, checked.
 
-    Columns ``participant``, ``stride`` (0-based stride index, as the
-    simulation's table) and ``step_length_asymmetry`` are required; other
-    columns are kept. Rows whose stride or asymmetry is empty (NaN) are
+    Columns ``participant`` and ``step_length_asymmetry`` are required, and
+    each row's stride: ``stride`` (0-based stride index, as the simulation's
+    table) or, with ``experiment`` given, ``phase`` and ``phase_stride``, or
+    ``time_s`` (:data:`ALIGNMENTS`, turned into ``stride`` by
+    :func:`align`); other columns are kept. Rows whose stride or asymmetry is empty (NaN) are
     ignored. Each participant needs at least :data:`MIN_STRIDES` valid
     strides.
 
@@ -108,7 +115,7 @@ def load_observed(path):
         raise ValueError(f"{path}: no such file") from None
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise ValueError(f"{path}: cannot read as a table: {err}") from None
-    return check_observed(df, path)
+    return check_observed(df, path, experiment)
 
 
 def _plain(x):
@@ -116,7 +123,7 @@ def _plain(x):
     return x.item() if hasattr(x, "item") else x
 
 
-def check_observed(df, where: str = "observed"):
+def check_observed(df, where: str = "observed", experiment=None):
     """The checks and cleaning of :func:`load_observed` on a DataFrame (``where``
     names it in messages)."""
     import pandas as pd
@@ -127,6 +134,15 @@ def check_observed(df, where: str = "observed"):
         raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
                          f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns))})")
     df[ROW] = np.arange(1, len(df) + 1)
+    if "stride" not in df.columns:
+        ways = " or ".join("+".join(a) for a in ALIGNMENTS)
+        if not any(set(a) <= set(df.columns) for a in ALIGNMENTS[1:]):
+            raise ValueError(f"{where}: column 'stride' is missing (each row needs its stride: "
+                             f"{ways}; found: {', '.join(map(str, df.columns[:-1]))})")
+        if experiment is None:
+            raise ValueError(f"{where}: rows aligned by {ways.split(' or ', 1)[1]} need the "
+                             "experiment (--experiment) to find their strides")
+        df = align(df, experiment, where)
     if df["participant"].isna().any():
         row = int(np.flatnonzero(df["participant"].isna())[0])
         raise ValueError(f"{where}: column 'participant' is empty in row {row + 1}")
@@ -195,6 +211,74 @@ class Transform(NamedTuple):
         if self.kind == "logit":
             return self.lo + (self.hi - self.lo) * (1.0 / (1.0 + jnp.exp(-z)))
         return z
+
+
+def stride_times(experiment):
+    """``(t_start, t_end, phase)`` (s, s, labels) of the experiment's strides, from one
+    participant at the experiment's own parameters (seed 0): the stride timing that
+    phase- and time-aligned observations are matched to."""
+    from . import runner
+
+    df = runner.run(experiment, 1, 0).table(experiment.protocol)
+    period = df["stride_period"].to_numpy()
+    t = df["time_s"].to_numpy()
+    return t, t + period, df["phase"].to_numpy()
+
+
+def _integers(df, col, where, lo=None):
+    """``df[col]`` as float with NaN kept; ValueError naming the row of a non-integer."""
+    import pandas as pd
+
+    num = pd.to_numeric(df[col], errors="coerce")
+    bad = (num.isna() & df[col].notna()) | (num.notna() & (num != np.round(num)))
+    if lo is not None:
+        bad |= num < lo
+    if bad.any():
+        r = df[bad].iloc[0]
+        raise ValueError(f"{where}: column {col!r} must hold integers"
+                         + (f" >= {lo}" if lo is not None else "")
+                         + f", got {_plain(r[col])!r} in row {int(r[ROW])}")
+    return num.astype(float)
+
+
+def align(df, experiment, where: str = "observed", times=None):
+    """``df`` with a ``stride`` column from ``phase`` + ``phase_stride`` or ``time_s``
+    (:data:`ALIGNMENTS`), matched to the experiment's stride timing (:func:`stride_times`;
+    ``times`` to reuse one). Rows with an empty alignment are dropped."""
+    import pandas as pd
+
+    t0, t1, labels = stride_times(experiment) if times is None else times
+    df = df.copy()
+    stride = np.full(len(df), np.nan)
+    if {"phase", "phase_stride"} <= set(df.columns):
+        k = _integers(df, "phase_stride", where).to_numpy()
+        known = [lab for lab in dict.fromkeys(labels) if lab != "ramp"]
+        for i, (phase, kk) in enumerate(zip(df["phase"], k)):
+            if pd.isna(phase) or np.isnan(kk):
+                continue
+            idx = np.flatnonzero(labels == phase)
+            if not len(idx):
+                raise ValueError(f"{where}: column 'phase': {phase!r} in row {int(df[ROW].iloc[i])} "
+                                 f"is not a phase of experiment {experiment.name!r} (its "
+                                 f"phases: {', '.join(map(str, known))})")
+            if not -len(idx) <= kk < len(idx):
+                raise ValueError(f"{where}: column 'phase_stride': {int(kk)} in row "
+                                 f"{int(df[ROW].iloc[i])} is beyond phase {phase!r}, which has "
+                                 f"{len(idx)} strides (0 to {len(idx) - 1}, or -{len(idx)} to -1 "
+                                 "from its end)")
+            stride[i] = idx[int(kk)]
+    else:
+        ts = pd.to_numeric(df["time_s"], errors="coerce")
+        bad = (ts.isna() & df["time_s"].notna()) | (ts < 0) | (ts >= t1[-1])
+        if bad.any():
+            r = df[bad].iloc[0]
+            raise ValueError(f"{where}: column 'time_s': {_plain(r['time_s'])!r} in row "
+                             f"{int(r[ROW])} is not a time within experiment "
+                             f"{experiment.name!r} (0 to {t1[-1]:.1f} s)")
+        ok = ts.notna().to_numpy()
+        stride[ok] = np.searchsorted(t0, ts.to_numpy()[ok], side="right") - 1
+    df["stride"] = stride
+    return df
 
 
 def transforms(names, bounds: dict | None = None) -> list:
@@ -469,11 +553,11 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     import pandas as pd
 
     t0 = time.perf_counter()
-    if not isinstance(observed, pd.DataFrame):
-        observed = load_observed(observed)
-    else:
-        observed = check_observed(observed)
     exp = experiment if isinstance(experiment, Experiment) else find(experiment)
+    if not isinstance(observed, pd.DataFrame):
+        observed = load_observed(observed, exp)
+    elif ROW not in observed.columns:   # not checked yet (load_observed adds ROW)
+        observed = check_observed(observed, experiment=exp)
     names = tuple(names)
     for flag, v, lo in (("participants_model", participants_model, 1), ("starts", starts, 1),
                         ("participant_starts", participant_starts, 1),

@@ -148,9 +148,10 @@ def parser() -> argparse.ArgumentParser:
     ft = command("fit", commands.cmd_fit, "fit parameters to observed step length asymmetry "
                  "curves, per participant and for the group: fit.json, fits.csv, fit.png",
                  parents=[jax_opts])
-    ft.add_argument("observed", metavar="OBSERVED.csv", help="columns participant, stride "
-                    "(0-based), step_length_asymmetry; other columns are ignored, empty "
-                    "values skipped")
+    ft.add_argument("observed", metavar="OBSERVED.csv", help="columns participant, "
+                    "step_length_asymmetry and each row's stride: stride (0-based), or phase "
+                    "and phase_stride (0 its first, -1 its last), or time_s (seconds from the "
+                    "protocol's start); other columns are ignored, empty values skipped")
     ft.add_argument("--experiment", required=True, help="the protocol and settings the "
                     "participants walked: a name or alias (see `locad experiments`) or a "
                     ".toml file")

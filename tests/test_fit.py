@@ -305,3 +305,57 @@ def test_rows_without_a_stride_need_an_alignment_and_the_experiment(tmp_path):
     with pytest.raises(ValueError, match=r"b\.csv: column 'stride' is missing \(each row needs "
                                          r"its stride: stride or phase\+phase_stride or time_s"):
         fitting.load_observed(bare, experiments.get("tied-speed-changes"))
+
+
+# --- wide tables (issue 23, item 3) ----------------------------------------------------
+
+def test_wide_table_is_the_long_one(tmp_path):
+    """One row per participant: an id, a condition, a count and stride0..strideN,
+    blank-padded; strides at or beyond the count and blanks are dropped."""
+    long = _good(12, participants=(7, 8))
+    wide = long.pivot(index="participant", columns="stride", values="step_length_asymmetry")
+    wide.columns = [f"stride{k}" for k in wide.columns]
+    wide = wide.reset_index().rename(columns={"participant": "subject"})
+    wide["condition"] = "2:1"
+    wide["num_strides"] = [12, 11]
+    wide.loc[1, "stride11"] = np.nan          # padding beyond the count
+    wide.loc[0, "stride3"] = np.nan           # a gap
+    path = _write(tmp_path, "wide.csv", wide)
+    got = fitting.load_observed(path, format="wide", id_column="subject",
+                                count_column="num_strides")
+    want = long[(long.participant == 7) & (long.stride != 3)
+                | (long.participant == 8) & (long.stride < 11)]
+    np.testing.assert_array_equal(got.stride, want.stride)
+    np.testing.assert_array_equal(got.participant, want.participant)
+    np.testing.assert_allclose(got.step_length_asymmetry, want.step_length_asymmetry)
+    assert (got.condition == "2:1").all() and fitting.ROW in got
+
+
+@pytest.mark.parametrize("edit, kw, match", [
+    (None, {}, r"wide\.csv: a wide table needs --id-column"),
+    (None, {"id_column": "who"}, r"wide\.csv: --id-column 'who' is not a column"),
+    (("stride4", 0, "x1"), {"id_column": "subject"},
+     r"wide\.csv: column 'stride4' has a non-numeric value 'x1' in row 1$"),
+    (("num_strides", 1, 2.5), {"id_column": "subject", "count_column": "num_strides"},
+     r"wide\.csv: column 'num_strides' must hold integers >= 0, got 2\.5 in row 2$"),
+])
+def test_wide_table_errors_name_file_row_and_column(tmp_path, edit, kw, match):
+    wide = pd.DataFrame({"subject": [1, 2], "num_strides": [12, 12],
+                         **{f"stride{k}": [0.01 * k, 0.02 * k] for k in range(12)}})
+    if edit:
+        col, row, value = edit
+        wide[col] = wide[col].astype(object)
+        wide.loc[row, col] = value
+    with pytest.raises(ValueError, match=match):
+        fitting.load_observed(_write(tmp_path, "wide.csv", wide), format="wide", **kw)
+
+
+def test_fit_command_reads_wide_tables(tmp_path, capsys, no_simulation):
+    wide = pd.DataFrame({"subject": [1], **{f"stride{k}": [0.01] for k in range(12)}})
+    path = _write(tmp_path, "wide.csv", wide)
+    argv = ["fit", path, "--experiment", "classic-split-belt", "--format", "wide",
+            "--out", str(tmp_path / "o")]
+    assert cli.main(argv) == 2
+    assert "wide.csv: a wide table needs --id-column" in capsys.readouterr().err
+    assert cli.main(argv + ["--id-column", "nobody"]) == 2
+    assert "--id-column 'nobody' is not a column" in capsys.readouterr().err

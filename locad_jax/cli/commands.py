@@ -304,7 +304,8 @@ def cmd_fit(args):
     if unknown:
         raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
     exp = find(args.experiment)
-    observed = fitting.load_observed(args.observed, exp)
+    observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
+                                     args.count_column)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:

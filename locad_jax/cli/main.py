@@ -155,6 +155,13 @@ def parser() -> argparse.ArgumentParser:
     ft.add_argument("--experiment", required=True, help="the protocol and settings the "
                     "participants walked: a name or alias (see `locad experiments`) or a "
                     ".toml file")
+    ft.add_argument("--format", choices=("long", "wide"), default="long",
+                    help="long: a row per observed stride; wide: a row per participant with "
+                    "columns stride0, stride1, ... (blank-padded), as published datasets")
+    ft.add_argument("--id-column", metavar="NAME", help="wide tables: the participant's "
+                    "column")
+    ft.add_argument("--count-column", metavar="NAME", help="wide tables: a column with each "
+                    "row's number of strides (later stride columns are ignored)")
     ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
                     help="scalar parameters to fit (see `locad params`)")
     ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "

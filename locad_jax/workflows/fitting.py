@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from typing import NamedTuple
 
@@ -82,14 +83,16 @@ INTERVAL = ("95% basic bootstrap over participants of the per-participant fits: 
 
 # --- Observed data ---------------------------------------------------------------
 
-def load_observed(path, experiment=None):
+def load_observed(path, experiment=None, format: str = "long", id_column: str | None = None,
+                  count_column: str | None = None):
     """Observed curves from a CSV (or Parquet) file, checked.
 
     Columns ``participant`` and ``step_length_asymmetry`` are required, and
     each row's stride: ``stride`` (0-based stride index, as the simulation's
     table) or, with ``experiment`` given, ``phase`` and ``phase_stride``, or
     ``time_s`` (:data:`ALIGNMENTS`, turned into ``stride`` by
-    :func:`align`); other columns are kept. Rows whose stride or asymmetry is empty (NaN) are
+    :func:`align`); other columns are kept. ``format="wide"``: one row per
+    participant as published datasets lay them out (:func:`from_wide`). Rows whose stride or asymmetry is empty (NaN) are
     ignored. Each participant needs at least :data:`MIN_STRIDES` valid
     strides.
 
@@ -115,7 +118,65 @@ def load_observed(path, experiment=None):
         raise ValueError(f"{path}: no such file") from None
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise ValueError(f"{path}: cannot read as a table: {err}") from None
+    if format == "wide":
+        df = from_wide(df, id_column, count_column, path)
+    elif format != "long":
+        raise ValueError(f"--format {format!r}: must be long or wide")
     return check_observed(df, path, experiment)
+
+
+#: Columns of a wide table holding the strides' values: ``stride0``, ``stride1``, ...
+WIDE_STRIDE = re.compile(r"^stride(\d+)$")
+
+
+def from_wide(df, id_column: str | None, count_column: str | None = None,
+              where: str = "observed"):
+    """A wide table (one row per participant: an id column, condition columns, a count
+    column and the step length asymmetry of stride k in column ``stride<k>``,
+    blank-padded) as the long table :func:`check_observed` reads. Strides at or beyond
+    a row's count (when ``count_column`` is given) and blank cells are dropped; every
+    other column is kept on each of the participant's rows. File rows stay the source
+    rows of messages."""
+    import pandas as pd
+
+    if id_column is None:
+        raise ValueError(f"{where}: a wide table needs --id-column (the participant's "
+                         f"column; found: {', '.join(map(str, df.columns))})")
+    cols = {c: int(m.group(1)) for c in df.columns if (m := WIDE_STRIDE.match(str(c)))}
+    for name, col in (("--id-column", id_column), ("--count-column", count_column)):
+        if col is not None and col not in df.columns:
+            raise ValueError(f"{where}: {name} {col!r} is not a column (found: "
+                             f"{', '.join(map(str, df.columns))})")
+    if not cols:
+        raise ValueError(f"{where}: a wide table needs columns stride0, stride1, ... (found: "
+                         f"{', '.join(map(str, df.columns))})")
+    keep = [c for c in df.columns if c not in cols]
+    count = None
+    if count_column is not None:
+        count = pd.to_numeric(df[count_column], errors="coerce")
+        bad = count.isna() | (count < 0) | (count != np.round(count))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: column {count_column!r} must hold integers >= 0, got "
+                             f"{_plain(df[count_column].iloc[i])!r} in row {i + 1}")
+    rows = []
+    for i in range(len(df)):
+        base = {c: df[c].iloc[i] for c in keep}
+        base["participant"] = df[id_column].iloc[i]
+        for c, k in sorted(cols.items(), key=lambda kv: kv[1]):
+            v = df[c].iloc[i]
+            if pd.isna(v) or (count is not None and k >= count.iloc[i]):
+                continue
+            num = pd.to_numeric(pd.Series([v]), errors="coerce").iloc[0]
+            if pd.isna(num):
+                raise ValueError(f"{where}: column {c!r} has a non-numeric value {v!r} in "
+                                 f"row {i + 1}")
+            rows.append({**base, "stride": k, "step_length_asymmetry": float(num),
+                         "_file_row": i + 1})
+    out = pd.DataFrame(rows)
+    if out.empty:
+        raise ValueError(f"{where}: column 'stride0': no valid values")
+    return out
 
 
 def _plain(x):
@@ -133,7 +194,8 @@ def check_observed(df, where: str = "observed", experiment=None):
     if missing:
         raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
                          f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns))})")
-    df[ROW] = np.arange(1, len(df) + 1)
+    df[ROW] = (df.pop("_file_row").to_numpy() if "_file_row" in df.columns
+               else np.arange(1, len(df) + 1))
     if "stride" not in df.columns:
         ways = " or ".join("+".join(a) for a in ALIGNMENTS)
         if not any(set(a) <= set(df.columns) for a in ALIGNMENTS[1:]):
@@ -144,8 +206,8 @@ def check_observed(df, where: str = "observed", experiment=None):
                              "experiment (--experiment) to find their strides")
         df = align(df, experiment, where)
     if df["participant"].isna().any():
-        row = int(np.flatnonzero(df["participant"].isna())[0])
-        raise ValueError(f"{where}: column 'participant' is empty in row {row + 1}")
+        row = int(df[ROW].iloc[np.flatnonzero(df["participant"].isna())[0]])
+        raise ValueError(f"{where}: column 'participant' is empty in row {row}")
     ids = df["participant"]
     if ids.dtype.kind == "f" and np.all(ids == np.round(ids)):
         df["participant"] = ids.astype(np.int64)   # 0.0 read from a column with blanks: 0
@@ -153,9 +215,9 @@ def check_observed(df, where: str = "observed", experiment=None):
         num = pd.to_numeric(df[col], errors="coerce")
         bad = num.isna() & df[col].notna()
         if bad.any():
-            row = int(np.flatnonzero(bad)[0])
+            i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{where}: column {col!r} has a non-numeric value "
-                             f"{df[col].iloc[row]!r} in row {row + 1}")
+                             f"{df[col].iloc[i]!r} in row {int(df[ROW].iloc[i])}")
         df[col] = num.astype(float)
     df = df[df["stride"].notna() & df["step_length_asymmetry"].notna()]
     s = df["stride"].to_numpy()

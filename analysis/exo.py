@@ -198,8 +198,8 @@ def credit_split(delays=DELAYS, participants=4, seed=0, window=30, span=(250, 14
     """Where the learner's credit for the delayed assistance comes from (duration device).
 
     Refits the learner's two models over each ``window`` of strides (every 10th
-    window in strides ``span`` of ``exo-delay-none``), ordinary least squares as
-    in eqs. 5-7, and splits its descent direction ``-g = -(G + F (I-A)^-1 B)`` into
+    window in strides ``span`` of ``exo-delay-none``) with the learner's own least
+    squares (eqs. 5-7, :func:`locad_jax.model.components.learner.least_squares`), and splits its descent direction ``-g = -(G + F (I-A)^-1 B)`` into
     the direct part ``-G`` (the stride's own cost against its own controller) and
     the state path ``-F (I-A)^-1 B`` (the cost against the mid-stance state, times
     the state's steady response to the controller). Each is projected on the unit
@@ -217,18 +217,29 @@ def credit_split(delays=DELAYS, participants=4, seed=0, window=30, span=(250, 14
                        record=("state", "p_try", "J", "p_good", "grad"))
         return {k: np.asarray(v) for k, v in r.records.items()}
 
+    import jax
+    import jax.numpy as jnp
+
+    from locad_jax.model.components import learner
+
+    @jax.jit
+    def parts(Z, Y):
+        """(G, F (I-A)^-1 B) of the learner's own fit of [x_next | J] on [x | p]."""
+        beta, _, _ = learner.least_squares(Z, Y)
+        A, B, F, G = beta[:4, :4].T, beta[4:, :4].T, beta[:4, 4], beta[4:, 4]
+        return G, learner.asymptotic_gradient(A, B, F, G, True) - G
+
     def split(rec, u):
         direct, path = [], []
         for j in range(rec["J"].shape[0]):
             x, p, J = rec["state"][j, :, 1:], rec["p_try"][j], rec["J"][j]
             for i in range(span[0], span[1], 10):
                 rows = slice(i - window, i)
-                X = np.column_stack([x[rows], p[rows], np.ones(window)])
-                dyn = np.linalg.lstsq(X, x[i - window + 1:i + 1], rcond=None)[0]
-                cost = np.linalg.lstsq(X, J[rows], rcond=None)[0]
-                A, B, F, G = dyn[:4].T, dyn[4:12].T, cost[:4], cost[4:12]
+                Z = np.column_stack([x[rows], p[rows]])
+                Y = np.column_stack([x[i - window + 1:i + 1], J[rows]])
+                G, through_state = (np.asarray(a) for a in parts(jnp.asarray(Z), jnp.asarray(Y)))
                 direct.append(-G @ u)
-                path.append(-(F @ np.linalg.solve(np.eye(4) - A, B)) @ u)
+                path.append(-through_state @ u)
         return float(np.mean(direct)), float(np.mean(path))
 
     runs = {d: records(**{"exo_freq.delay": d}) for d in delays}
@@ -238,9 +249,9 @@ def credit_split(delays=DELAYS, participants=4, seed=0, window=30, span=(250, 14
     u /= np.linalg.norm(u)
     rows = []
     for d, rec in runs.items():
-        learner = float(-(rec["grad"][:, span[0]:span[1]] @ u).mean())
-        rows.append({"delay": d, "learner": learner, **dict(zip(("direct", "state_path"),
-                                                                 split(rec, u)))})
+        recorded = float(-(rec["grad"][:, span[0]:span[1]] @ u).mean())
+        rows.append({"delay": d, "learner": recorded, **dict(zip(("direct", "state_path"),
+                                                                  split(rec, u)))})
     return pd.DataFrame(rows)
 
 

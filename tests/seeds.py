@@ -38,10 +38,7 @@ def run(exp, per_seed=PER_SEED, n_strides=None, overrides=None, record=runner.TA
     Returns ``(PopulationRun, {seed: table})``; fails naming the seeds where anyone fell.
     """
     k = keys(per_seed, seeds)
-    params, schedule = exp.population(k, **(overrides or {}))
-    record = tuple(record) + tuple(r for r in exp.records if r not in record)
-    res = runner.run_population(k, params, schedule, n_strides or exp.n_strides, record,
-                                config=exp.config)
+    res = runner.run_keys(exp, k, n_strides, overrides, record=record)
     fell = sorted({seeds[i // per_seed] for i in range(len(k)) if res.fallen[i]})
     assert not fell, f"{exp.name}: participants fell at seeds {fell}"
     return res, label(res.table(exp.protocol), per_seed, seeds)

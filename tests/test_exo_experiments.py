@@ -219,7 +219,7 @@ def test_delay_degrades_or_stops_learning(seed):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", seeds.SEEDS)
 def test_length_sensing_device_is_blind_to_a_one_step_delay(seed):
-    """Version 0.4's device (sense 0) reads the previous step's length, which the learner's
+    """The device before version 0.4 (sense 0) reads the previous step's length, which the learner's
     state carries (v_sw): a one-step delay leaves learning as it is."""
     c0 = _change(delay_runs(seed)[0], "adaptation", "step_frequency")
     c1 = _change(_summary("exo-delay", **{"exo_freq.sense": 0.0})[seed], "adaptation",

@@ -259,8 +259,7 @@ def test_phase_converges_near_heel_strike_from_a_nominal_lead_off_it(seed):
     """Fig. 2d-iii: the impulse phase converges to heel strike, here from a controller whose
     nominal lead puts the impulse 0.2 of a period after it (with learning)."""
     exp = experiments.get("periodic-exo-faster")
-    lead = exp.settings["exo_periodic.nominal_lead"] if "exo_periodic.nominal_lead" in \
-        exp.settings else PeriodicExoskeleton().nominal_lead
+    lead = exp.settings.get("exo_periodic.nominal_lead", PeriodicExoskeleton().nominal_lead)
     shifted = exp._replace(settings={**exp.settings, "exo_periodic.nominal_lead":
                                      lead + 0.2 * exp.settings["exo_periodic.period"]})
     df = seeds.run(shifted)[1][seed]

@@ -150,7 +150,6 @@ def from_wide(df, id_column: str | None, count_column: str | None = None,
     if not cols:
         raise ValueError(f"{where}: a wide table needs columns stride0, stride1, ... (found: "
                          f"{', '.join(map(str, df.columns))})")
-    keep = [c for c in df.columns if c not in cols]
     count = None
     if count_column is not None:
         count = pd.to_numeric(df[count_column], errors="coerce")
@@ -159,24 +158,24 @@ def from_wide(df, id_column: str | None, count_column: str | None = None,
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{where}: column {count_column!r} must hold integers >= 0, got "
                              f"{_plain(df[count_column].iloc[i])!r} in row {i + 1}")
-    rows = []
-    for i in range(len(df)):
-        base = {c: df[c].iloc[i] for c in keep}
-        base["participant"] = df[id_column].iloc[i]
-        for c, k in sorted(cols.items(), key=lambda kv: kv[1]):
-            v = df[c].iloc[i]
-            if pd.isna(v) or (count is not None and k >= count.iloc[i]):
-                continue
-            num = pd.to_numeric(pd.Series([v]), errors="coerce").iloc[0]
-            if pd.isna(num):
-                raise ValueError(f"{where}: column {c!r} has a non-numeric value {v!r} in "
-                                 f"row {i + 1}")
-            rows.append({**base, "stride": k, "step_length_asymmetry": float(num),
-                         "_file_row": i + 1})
-    out = pd.DataFrame(rows)
+    df = df.assign(participant=df[id_column], _file_row=np.arange(1, len(df) + 1))
+    long = df.melt(id_vars=[c for c in df.columns if c not in cols], value_vars=list(cols),
+                   var_name="_column", value_name="_value")
+    long["stride"] = long["_column"].map(cols)
+    used = long["_value"].notna()
+    if count is not None:
+        used &= long["stride"].to_numpy() < count.to_numpy()[long["_file_row"].to_numpy() - 1]
+    long = long[used]
+    num = pd.to_numeric(long["_value"], errors="coerce")
+    if num.isna().any():
+        r = long[num.isna()].sort_values(["_file_row", "stride"]).iloc[0]
+        raise ValueError(f"{where}: column {r['_column']!r} has a non-numeric value "
+                         f"{r['_value']!r} in row {int(r['_file_row'])}")
+    out = long.assign(step_length_asymmetry=num.astype(float)).drop(
+        columns=["_column", "_value"])
     if out.empty:
         raise ValueError(f"{where}: column 'stride0': no valid values")
-    return out
+    return out.sort_values(["_file_row", "stride"]).reset_index(drop=True)
 
 
 def _plain(x):
@@ -314,11 +313,12 @@ def align(df, experiment, where: str = "observed", times=None):
     stride = np.full(len(df), np.nan)
     if {"phase", "phase_stride"} <= set(df.columns):
         k = _integers(df, "phase_stride", where).to_numpy()
-        known = [lab for lab in dict.fromkeys(labels) if lab != "ramp"]
+        strides_of = {lab: np.flatnonzero(labels == lab) for lab in dict.fromkeys(labels)}
+        known = [lab for lab in strides_of if lab != "ramp"]
         for i, (phase, kk) in enumerate(zip(df["phase"], k)):
             if pd.isna(phase) or np.isnan(kk):
                 continue
-            idx = np.flatnonzero(labels == phase)
+            idx = strides_of.get(phase, ())
             if not len(idx):
                 raise ValueError(f"{where}: column 'phase': {phase!r} in row {int(df[ROW].iloc[i])} "
                                  f"is not a phase of experiment {experiment.name!r} (its "

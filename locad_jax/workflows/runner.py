@@ -213,7 +213,15 @@ def run(exp: Experiment, participants: int, seed: int = 0, n_strides: int | None
       first: index of the first participant.
       record: records to keep (the experiment's own ``records`` are added).
     """
-    keys = participant_keys(seed, participants, start=first)
+    return run_keys(exp, participant_keys(seed, participants, start=first), n_strides,
+                    overrides, progress, record)
+
+
+def run_keys(exp: Experiment, keys, n_strides: int | None = None,
+             overrides: dict | None = None, progress: bool = False,
+             record=TABLE_RECORDS) -> PopulationRun:
+    """:func:`run` for the participants of any keys (P,) (for example several seeds'
+    participants in one population); arguments as :func:`run`."""
     params, schedule = exp.population(keys, **(overrides or {}))
     record = tuple(record) + tuple(r for r in exp.records if r not in record)
     res = run_population(keys, params, schedule, n_strides or exp.n_strides, record,

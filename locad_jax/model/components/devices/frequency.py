@@ -31,7 +31,7 @@ What the device senses is ``sense``:
   ``theta_ref`` is the end-of-stance angle of step ``k - delay`` (interpolated
   in angle). At delay 1 that angle is in the learner's state (the swing-foot
   speed ``v_sw = D/T2 + v_belt`` carries the previous step's length ``D``).
-  The device of version 0.4.
+  The device before version 0.4.
 
 The state holds the last four steps' end-of-stance angles (rad), the last
 four steps' durations (time units) and the current step's start time, newest
@@ -62,7 +62,7 @@ class FrequencyExoskeleton(NamedTuple):
     start_angle: Annotated[float, Spec("leg angle q where the torque starts to rise", "rad")] = 0.1
     start_time: Annotated[float, Spec("time t_on from which the torque acts", "time unit sqrt(L/g) (0.311 s)")] = 0.0
     delay: Annotated[float, Spec("steps between the step whose frequency sets the assistance and the step it acts on (interpolated between whole steps)", "steps", 0.0, 4.0)] = 0.0
-    sense: Annotated[float, Spec("what the device senses: 1 the measured duration of earlier steps (as real devices do), 0 the step length at the assumed speed (version 0.4's device)", "0/1", 0.0, 1.0)] = 1.0
+    sense: Annotated[float, Spec("what the device senses: 1 the measured duration of earlier steps (as real devices do), 0 the step length at the assumed speed (the device before version 0.4)", "0/1", 0.0, 1.0)] = 1.0
 
 
 class FrequencyState(NamedTuple):
@@ -107,7 +107,7 @@ def reference_angle(dev: FrequencyExoskeleton, history, theta_end):
 def sensed_frequency(dev: FrequencyExoskeleton, state: FrequencyState, theta_end, t):
     """Step frequency the device reads at the start ``t`` of a step commanding ``theta_end``."""
     by_length = step_frequency(dev, reference_angle(dev, state.angles, theta_end))
-    durations = jnp.concatenate([jnp.reshape(t - state.last_start, (1,)), state.durations[:-1]])
+    durations = update(state, theta_end, t).durations   # steps k-1 ... k-4
     seq = jnp.concatenate([jnp.reshape(step_frequency(dev, theta_end), (1,)),
                            1.0 / jnp.maximum(durations, 1e-6)])
     return jnp.where(dev.sense > 0.5, _interpolate(seq, dev.delay), by_length)

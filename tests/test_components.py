@@ -161,7 +161,7 @@ def test_component_states_in_the_carry():
     cfg = lj.resolve(lj.Config(n_strides=3), TIED, lj.Params())
     c = strides.init_carry(TIED, cfg)
     learner = c.states["least_squares"]
-    assert learner.window.x.shape == (30, 4) and learner.window.p.shape == (30, 8)
+    assert learner.window.x().shape == (30, 4) and learner.window.p().shape == (30, 8)
     assert c.states["linear"].M.shape == (8, 2) and c.states["velocity_noise"] == ()
     assert set(c.states) == set(cfg.selected)
     res = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=3))

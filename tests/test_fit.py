@@ -359,3 +359,107 @@ def test_fit_command_reads_wide_tables(tmp_path, capsys, no_simulation):
     assert "wide.csv: a wide table needs --id-column" in capsys.readouterr().err
     assert cli.main(argv + ["--id-column", "nobody"]) == 2
     assert "--id-column 'nobody' is not a column" in capsys.readouterr().err
+
+
+# --- step lengths per leg in metres (issue 23, item 2) ---------------------------------
+
+def _lengths(n=12, participants=(0, 1)):
+    df = _good(n, participants).drop(columns="step_length_asymmetry")
+    df["step_length_fast"] = np.linspace(0.60, 0.66, len(df))
+    df["step_length_slow"] = np.linspace(0.70, 0.64, len(df))
+    return df
+
+
+def test_per_leg_step_lengths_make_the_asymmetry(tmp_path):
+    """(D_fast - D_slow) / (D_fast + D_slow) from fast/slow lengths, or from left/right ones
+    with the fast leg named by --fast-leg or a fast_leg column (fitting.SLA_CONVENTION)."""
+    df = _lengths()
+    want = (df.step_length_fast - df.step_length_slow) / (df.step_length_fast + df.step_length_slow)
+    got = fitting.load_observed(_write(tmp_path, "fs.csv", df))
+    np.testing.assert_allclose(got.step_length_asymmetry, want, rtol=1e-15)
+    lr = df.rename(columns={"step_length_fast": "step_length_right",
+                            "step_length_slow": "step_length_left"})
+    got = fitting.load_observed(_write(tmp_path, "lr.csv", lr), fast_leg="right")
+    np.testing.assert_allclose(got.step_length_asymmetry, want, rtol=1e-15)
+    np.testing.assert_allclose(got.step_length_fast, df.step_length_fast)
+    lr["fast_leg"] = "left"            # a column per row; the left leg fast: the sign flips
+    got = fitting.load_observed(_write(tmp_path, "lc.csv", lr))
+    np.testing.assert_allclose(got.step_length_asymmetry, -want, rtol=1e-15)
+
+
+@pytest.mark.parametrize("edit, kw, match", [
+    ("rename", {}, r"lr\.csv: columns 'step_length_left', 'step_length_right': name the leg "
+                   r"on the faster belt \(--fast-leg left\|right"),
+    ("rename", {"fast_leg": "up"}, r"lr\.csv: fast leg 'up' in row 1: must be left or right"),
+    ("zero", {}, r"lr\.csv: column 'step_length_slow' must hold step lengths > 0 \(m\), got "
+                 r"0\.0 in row 3"),
+    ("drop", {}, r"lr\.csv: column 'step_length_asymmetry' is missing \(or per-leg step "
+                 r"lengths in metres"),
+])
+def test_per_leg_step_length_errors_name_file_row_and_column(tmp_path, edit, kw, match):
+    df = _lengths()
+    if edit == "rename":
+        df = df.rename(columns={"step_length_fast": "step_length_right",
+                                "step_length_slow": "step_length_left"})
+    elif edit == "zero":
+        df.loc[2, "step_length_slow"] = 0.0
+    else:
+        df = df.drop(columns="step_length_slow")
+    with pytest.raises(ValueError, match=match):
+        fitting.load_observed(_write(tmp_path, "lr.csv", df), **kw)
+
+
+def test_step_lengths_target_needs_per_leg_lengths():
+    exp = experiments.get("classic-split-belt")
+    with pytest.raises(ValueError, match=r"fit target='step_lengths': the observations have "
+                                         r"no column 'step_length_fast'"):
+        fitting.fit(_good(), exp, target="step_lengths", iterations=1)
+    with pytest.raises(ValueError, match=r"fit target='length'"):
+        fitting.fit(_good(), exp, target="length", iterations=1)
+
+
+@pytest.mark.slow
+def test_model_step_lengths_are_the_tables_in_metres(observed):
+    """The fast leg's step is the one landing on the faster belt (the table's
+    step_length_even while belt 1 is fast), times the protocol's leg length."""
+    exp, _, res, table = observed["classic-split-belt"]
+    L = exp.protocol.leg_length
+    got = np.asarray(fitting.model_step_lengths(res.records, L)).reshape(-1, 2)
+    belt2 = np.abs(table.v_belt2) > np.abs(table.v_belt1)
+    fast = np.where(belt2, table.step_length_odd, table.step_length_even) * L
+    slow = np.where(belt2, table.step_length_even, table.step_length_odd) * L
+    np.testing.assert_allclose(got[:, 0], fast, rtol=1e-15)
+    np.testing.assert_allclose(got[:, 1], slow, rtol=1e-15)
+    sla = (got[:, 0] - got[:, 1]) / (got[:, 0] + got[:, 1])
+    np.testing.assert_allclose(sla, table.step_length_asymmetry, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_recovers_the_learning_rate_from_windows_of_per_leg_step_lengths(observed, tmp_path):
+    """Labs' windows (the last 10 baseline strides, the first 50 and the last 30 of
+    adaptation, phase-aligned) of left/right step lengths in metres (the right leg on the
+    fast belt), fitted as step lengths: the learning rate within 15%."""
+    exp, _, _, table = observed["learning-rate-lower"]
+    L = exp.protocol.leg_length
+    t = table[table.stride >= 20].copy()
+    by = t.groupby(["participant", "phase"])
+    t["phase_stride"] = by.cumcount()
+    t["from_end"] = t.phase_stride - by.stride.transform("size")
+    keep = (((t.phase == "baseline") & (t.from_end >= -10))
+            | ((t.phase == "adaptation") & ((t.phase_stride < 50) | (t.from_end >= -30))))
+    t = t[keep]
+    obs = pd.DataFrame({"participant": t.participant, "phase": t.phase,
+                        "phase_stride": np.where(t.from_end >= -30, t.from_end, t.phase_stride),
+                        "step_length_right": t.step_length_even * L,
+                        "step_length_left": t.step_length_odd * L})
+    path = _write(tmp_path, "windows.csv", obs)
+    loaded = fitting.load_observed(path, exp, fast_leg="right")
+    np.testing.assert_array_equal(np.sort(loaded.stride.unique()), np.sort(t.stride.unique()))
+    true = float(exp.params().learning_rate)
+    res = fitting.fit(loaded, exp, ["learning_rate"], seed=1, participants_model=4, starts=2,
+                      iterations=30, start_values={"learning_rate": 1.5 * true},
+                      target="step_lengths")
+    print(f"per-leg lengths, windows: true {true:.4g}, fitted {res.values['learning_rate']:.4g}")
+    assert abs(res.values["learning_rate"] / true - 1) < 0.15
+    assert {"model_step_length_fast", "model_step_length_slow"} <= set(res.curves.columns)
+    assert res.info["target"] == "step_lengths"

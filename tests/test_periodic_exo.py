@@ -169,6 +169,93 @@ def test_phase_input_is_smooth_periodic_and_linear_near_zero():
     assert not np.any(np.asarray(periodic.feedback(late, (), jnp.asarray(2.9), True)))
 
 
+# --- The phase in the learner's state, the lead in its controller (exo_periodic_learned) ---
+
+_LEARNED_SET = {"exo_periodic.magnitude": 0.01, "exo_periodic.period": 3.53,
+                "exo_periodic.phase_gain": [0.5, 0.0], "exo_periodic.start_time": 20.0,
+                "exo_periodic.phase": 0.3}
+
+
+def _learned_run(device, n=60, **extra):
+    import jax
+    from locad_jax.model import noise as nm
+    from locad_jax.population.simulation import simulate
+    params = replace_params(Params(), **{**_LEARNED_SET, **extra})
+    z = nm.draw_many(jax.random.key(3), n, n_extra=1 if device == "exo_periodic_learned" else 0)
+    return simulate(None, params, TIED, Config(n_strides=n, devices=(device,)), noise=z)
+
+
+def test_learned_lead_device_without_its_phase_input_walks_as_the_fixed_lead_one():
+    """With learning, memory and the phase gains off, the learned-lead device walks bitwise as
+    ``exo_periodic`` (the same impulses and the release's draws: its exploration is a
+    stream of its own), while the learner sees one more state and one more control."""
+    off = {"learning_rate": 0.0, "memory_rate": 0.0, "memory_formation_rate": 0.0,
+           "exo_periodic.phase_gain": [0.0, 0.0]}
+    fixed, learned = _learned_run("exo_periodic", **off), _learned_run("exo_periodic_learned", **off)
+    for name in ("t_end", "state", "impulse_phase", "J", "p_good", "p_try"):
+        np.testing.assert_array_equal(np.asarray(learned.records[name]),
+                                      np.asarray(fixed.records[name]), err_msg=name)
+    st = learned.carry.states["least_squares"]
+    assert st.g.shape == (9,) and st.window.rows.shape == (30, 2 * 5 + 9 + 1)
+    assert fixed.carry.states["least_squares"].window.rows.shape == (30, 17)
+    np.testing.assert_array_equal(np.asarray(learned.records["impulse_lead"]),
+                                  PeriodicExoskeleton().nominal_lead / 3.53)
+    assert np.all(np.isnan(np.asarray(fixed.records["impulse_lead"])))
+
+
+def test_learned_lead_feedback_uses_the_lead_tried():
+    dev = replace_params(Params(), **_LEARNED_SET, **{"exo_periodic.lead_unit": 2.0}).exo_periodic
+    state = periodic.Lead(jnp.asarray(0.4), jnp.asarray(0.45))
+    params = replace_params(Params(), **_LEARNED_SET, **{"exo_periodic.lead_unit": 2.0})
+    from locad_jax.model.hooks import Feedback
+    t = jnp.asarray(23.0)
+    _, u = periodic.LEARNED.call("feedback", state, Feedback(t, True, None), params)
+    np.testing.assert_array_equal(np.asarray(u), np.asarray(periodic.feedback(dev, (), t, True, 0.9)))
+    assert np.any(np.asarray(u) != np.asarray(periodic.feedback(dev, (), t, True)))
+
+
+def test_learner_state_holds_the_phase_and_its_controls_the_lead_tried():
+    """The window's extra state column is the phase ``((t_next - t) / T) mod 1`` at each
+    stride's mid-stance (0 before the first impulse); its extra control is the lead tried,
+    ``nominal_lead / lead_unit`` plus exploration; the learner's steps move the nominal."""
+    res = _learned_run("exo_periodic_learned", n=60, **{"exo_periodic.lead_unit": 10.0})
+    rows = np.asarray(res.carry.states["least_squares"].window.rows)
+    t = np.asarray(res.records["t_start"])
+    dev = replace_params(Params(), **_LEARNED_SET, **{"exo_periodic.lead_unit": 10.0}).exo_periodic
+    # rows hold strides 30..59 at i % 30
+    want = np.asarray(periodic.phase(dev, jnp.asarray(t[30:])))
+    np.testing.assert_allclose(rows[np.arange(30, 60) % 30, 4], want, atol=1e-12)
+    assert want.min() >= 0 and want.max() < 1 and not np.all(want == 0)
+    assert float(periodic.phase(dev, jnp.asarray(1.0))) == 0.0   # before the first impulse
+    c0 = PeriodicExoskeleton().nominal_lead / 10.0
+    assert np.all(rows[:, 4 + 1 + 8] != c0)                       # explored (zero draws: no)
+    lead = np.asarray(res.records["impulse_lead"])
+    assert lead[29] == pytest.approx(c0 * 10.0 / 3.53, abs=1e-15)  # no step before a full window
+    assert np.any(lead[31:] != lead[30])                          # the learner's steps move it
+
+
+def test_the_extra_exploration_stream_leaves_the_release_draws_alone():
+    import jax
+    from locad_jax.model import noise as nm
+    key = jax.random.key(7)
+    a, b = nm.draw(key, 5), nm.draw(key, 5, n_extra=2)
+    for x, y in zip(a[:5], b[:5]):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert a.extra is None and b.extra.shape == (2,)
+    z = nm.draw_many(key, 10)
+    with pytest.raises(ValueError, match="noise stream 'extra': missing"):
+        nm.validate(z, 10, n_extra=1)
+    with pytest.raises(ValueError, match="noise stream 'extra': given"):
+        nm.validate(nm.draw_many(key, 10, n_extra=1), 10)
+
+
+def test_learned_lead_window_must_exceed_the_fits_unknowns():
+    """Its fits have 15 unknowns (an intercept, 5 states, 9 controls)."""
+    Config(window=16, devices=("exo_periodic_learned",))
+    with pytest.raises(ValueError, match="config window=15: must exceed the 15 unknowns"):
+        Config(window=15, devices=("exo_periodic_learned",))
+
+
 # --- Claims of Fig. 2d (slow) ---------------------------------------------------------------
 
 WINDOW = 100   # last strides of the run
@@ -250,20 +337,29 @@ def test_controller_only_also_entrains_slower_impulses(seed):
     _check_entrains(_runs("periodic-exo-slower-no-learning")[seed])
 
 
+@functools.lru_cache(maxsize=None)
+def _learned_lead_runs(name):
+    """{seed: (impulse_phase, impulse_lead) (strides, participants)} of ``name``."""
+    _, tables = seeds.run(experiments.get(name), seeds.PER_SEED)
+    piv = lambda df, v: df.pivot(index="stride", columns="participant", values=v).to_numpy()  # noqa: E731
+    return {seed: (piv(df, "impulse_phase"), piv(df, "impulse_lead")) for seed, df in tables.items()}
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the phase locks where the controller's nominal lead "
-                   "puts it, with or without learning: the learner has neither the phase in "
-                   "its state nor the lead in its controller (docs/beyond/periodic-exo.md)")
+@pytest.mark.xfail(strict=True, reason="with the phase in the learner's state and the lead "
+                   "in its controller (Methods) the learner's capped steps move the lead by "
+                   "< 0.001 of a period over 2000 strides at the Methods' unit (lead_unit 1); "
+                   "at larger units it wanders without converging (docs/beyond/periodic-exo.md)")
+@pytest.mark.parametrize("name", ["periodic-exo-faster-learned-lead",
+                                  "periodic-exo-slower-learned-lead"])
 @pytest.mark.parametrize("seed", seeds.SEEDS)
-def test_phase_converges_near_heel_strike_from_a_nominal_lead_off_it(seed):
+def test_phase_converges_near_heel_strike_from_a_nominal_lead_off_it(name, seed):
     """Fig. 2d-iii: the impulse phase converges to heel strike, here from a controller whose
-    nominal lead puts the impulse 0.2 of a period after it (with learning)."""
-    exp = experiments.get("periodic-exo-faster")
-    lead = exp.settings.get("exo_periodic.nominal_lead", PeriodicExoskeleton().nominal_lead)
-    shifted = exp._replace(settings={**exp.settings, "exo_periodic.nominal_lead":
-                                     lead + 0.2 * exp.settings["exo_periodic.period"]})
-    df = seeds.run(shifted)[1][seed]
-    ph = df.pivot(index="stride", columns="participant", values="impulse_phase").to_numpy()
+    nominal lead starts 0.2 of a period after it, the phase in the learner's state and the
+    lead in the controller it tunes (Methods)."""
+    ph, lead = _learned_lead_runs(name)[seed]
+    assert np.all(np.isfinite(lead[-1]))
     z = np.nanmean(np.exp(2j * np.pi * ph[-WINDOW:]), axis=0)
     assert np.all(np.abs(z) > 0.9)                              # locked ...
     assert np.all(np.abs(np.angle(z) / (2 * np.pi)) < 0.1)      # ... near heel strike
+

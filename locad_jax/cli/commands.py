@@ -305,14 +305,15 @@ def cmd_fit(args):
         raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
     exp = find(args.experiment)
     observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
-                                     args.count_column)
+                                     args.count_column, args.fast_leg)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:
         res = fitting.fit(observed, exp, names, n_strides=args.strides, seed=args.seed,
                           participants_model=args.participants_model, starts=args.starts,
                           iterations=args.iterations, start_values=start_values or None,
-                          bounds=bounds or None, progress=not args.quiet)
+                          bounds=bounds or None, progress=not args.quiet,
+                          target=args.target)
     except KeyboardInterrupt:
         raise Interrupted("during the fit; no files were written") from None
     paths = fitting.write(res, out, {"command": ["locad", *args.argv],

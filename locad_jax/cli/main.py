@@ -149,9 +149,12 @@ def parser() -> argparse.ArgumentParser:
                  "curves, per participant and for the group: fit.json, fits.csv, fit.png",
                  parents=[jax_opts])
     ft.add_argument("observed", metavar="OBSERVED.csv", help="columns participant, "
-                    "step_length_asymmetry and each row's stride: stride (0-based), or phase "
-                    "and phase_stride (0 its first, -1 its last), or time_s (seconds from the "
-                    "protocol's start); other columns are ignored, empty values skipped")
+                    "step_length_asymmetry (or per-leg step lengths in metres: "
+                    "step_length_fast and step_length_slow, or step_length_left and "
+                    "step_length_right with --fast-leg) and each row's stride: stride "
+                    "(0-based), or phase and phase_stride (0 its first, -1 its last), or "
+                    "time_s (seconds from the protocol's start); other columns are ignored, "
+                    "empty values skipped")
     ft.add_argument("--experiment", required=True, help="the protocol and settings the "
                     "participants walked: a name or alias (see `locad experiments`) or a "
                     ".toml file")
@@ -162,6 +165,12 @@ def parser() -> argparse.ArgumentParser:
                     "column")
     ft.add_argument("--count-column", metavar="NAME", help="wide tables: a column with each "
                     "row's number of strides (later stride columns are ignored)")
+    ft.add_argument("--fast-leg", choices=("left", "right"), help="step_length_left/_right "
+                    "tables: the leg on the faster belt (or a column fast_leg per row)")
+    ft.add_argument("--target", choices=("step_length_asymmetry", "step_lengths"),
+                    default="step_length_asymmetry", help="what is fitted: the step length "
+                    "asymmetry, or the fast and slow step lengths in metres (the model's "
+                    "through the protocol's leg length; needs per-leg lengths)")
     ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
                     help="scalar parameters to fit (see `locad params`)")
     ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "

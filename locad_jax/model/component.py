@@ -21,7 +21,11 @@ learner, the memory, a device, ...). It declares
   switch-on; the half step's segments are counted from them);
 * ``active(group) -> bool``: whether concrete parameters ask for it (a
   group set active for a component that is not selected is an error naming
-  both, :func:`locad_jax.model.config.resolve`).
+  both, :func:`locad_jax.model.config.resolve`);
+* ``learner_states``, ``learner_controls``: entries it adds to the learner's
+  state (hook ``learner_state``) and to the controller the learner tunes
+  (hook ``tune``, the component holding their nominal values): a device
+  whose input is "an additional input state in the controller" (Methods).
 
 Components are selected by name in the static configuration
 (:class:`~locad_jax.model.config.Config`) and registered by name
@@ -67,8 +71,9 @@ SLOTS = {s.name: s for s in (
          "modules in parallel with the implicit controller that change the command walked"),
     Slot("sensing", "sensing", False, ("observe", "record"), ("observe",),
          "what the controller senses at each mid-stance"),
-    Slot("device", "devices", True, ("feedback", "stance", "record"), ("stance",),
-         "devices acting on the walker: a stance force each step, an optional controller input"),
+    Slot("device", "devices", True, ("tune", "learner_state", "feedback", "stance", "record"),
+         ("stance",), "devices acting on the walker: a stance force each step, an optional "
+         "controller input, optionally with a state and a nominal the learner tunes"),
     Slot("swing", "swing", False, ("land", "record"), ("land",),
          "the swing foot: where it lands given the controls"),
     Slot("objective", "objective", False, ("cost", "record"), ("cost",),
@@ -156,6 +161,9 @@ class Component:
       active: ``active(group) -> bool`` on concrete values: whether the
         parameters ask for it (None: never asks).
       requires: names of components that must be selected with it.
+      learner_states: entries it appends to the learner's state x (hook ``learner_state``).
+      learner_controls: entries it appends to the controller p the learner explores and
+        tunes (hook ``tune``).
       doc: one line.
     """
 
@@ -169,6 +177,8 @@ class Component:
     events: Callable | None = None
     active: Callable | None = None
     requires: tuple = ()
+    learner_states: int = 0
+    learner_controls: int = 0
     doc: str = ""
 
     def __post_init__(self):
@@ -203,6 +213,13 @@ class Component:
                 raise ValueError(f"component {self.name!r}: record {r.name!r} of shape {r.shape} "
                                  "needs one column (or None) per entry of a () or (n,) shape")
         object.__setattr__(self, "requires", tuple(self.requires))
+        for n, hook in ((self.learner_states, "learner_state"), (self.learner_controls, "tune")):
+            if not isinstance(n, int) or n < 0:
+                raise ValueError(f"component {self.name!r}: learner_states and learner_controls "
+                                 "must be integers >= 0")
+            if n and hook not in self.hooks:
+                raise ValueError(f"component {self.name!r}: adds learner entries but has no "
+                                 f"{hook!r} hook")
 
     def has(self, hook: str) -> bool:
         """Whether the component has ``hook``."""

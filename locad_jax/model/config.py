@@ -137,6 +137,10 @@ class Config:
                 need = registry.get(missing[0])
                 bad(SLOTS[need.slot].field, f"component {c.name!r} needs component "
                     f"{need.name!r} (slot {need.slot!r}) selected")
+        unknowns = 1 + 4 + 8 + self.learner_states + self.learner_controls
+        if self.window <= unknowns:
+            bad("window", f"must exceed the {unknowns} unknowns per least-squares fit of the "
+                "selected components (an intercept, the learner's state and controls)")
         if self.segments is not None and (not isinstance(self.segments, int) or self.segments < 1):
             bad("segments", "must be None (derived) or an integer >= 1")
         if not isinstance(self.nodes, int) or self.nodes < 2:
@@ -171,6 +175,16 @@ class Config:
     def components(self) -> tuple:
         """The selected :class:`~locad_jax.model.component.Component` objects, in slot order."""
         return tuple(registry.get(n) for n in self.selected)
+
+    @property
+    def learner_states(self) -> int:
+        """Entries the selected components add to the learner's state (4 without)."""
+        return sum(c.learner_states for c in self.components)
+
+    @property
+    def learner_controls(self) -> int:
+        """Entries the selected components add to the tuned controller (8 without)."""
+        return sum(c.learner_controls for c in self.components)
 
     def slot(self, name: str) -> tuple:
         """The selected components of slot ``name``, in order."""
@@ -225,8 +239,10 @@ def check_selected(config: Config, params) -> None:
     """ValueError naming the group and the component if concrete parameters set a group
     of a component that ``config`` does not select (:func:`asks_for`)."""
     selected = set(config.selected)
+    groups = {c.group for c in config.components}
     for c in registry.components():
-        if c.name in selected or c.group is None or c.group not in params._fields:
+        if (c.name in selected or c.group is None or c.group in groups
+                or c.group not in params._fields):
             continue
         if asks_for(c, getattr(params, c.group)):
             field = SLOTS[c.slot].field

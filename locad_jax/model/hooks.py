@@ -26,8 +26,9 @@ class Proposal(NamedTuple):
     """Output of ``learner.propose``.
 
     Attributes:
-      step: (8,) the step added to the controller.
-      gradient: (8,) the gradient estimate it was taken from (the memory's tuning reads it).
+      step: (8 + k_c,) the step added to the controller (and to the devices' tuned controls).
+      gradient: (8 + k_c,) the gradient estimate it was taken from (the memory's tuning
+        reads its first 8).
     """
 
     step: jnp.ndarray
@@ -102,6 +103,35 @@ class Command(NamedTuple):
     t: jnp.ndarray
     config: object
     p_learn: jnp.ndarray = None
+
+
+class Tune(NamedTuple):
+    """``device.tune`` (step 5, components with ``learner_controls``): outputs (k,), the
+    component's controls tried this stride (its nominal after the learner's step, plus
+    exploration); the state returned holds them for its other hooks.
+
+    Attributes:
+      step: (k,) the learner's step on the component's controls.
+      explore: (k,) the exploration added to them (``exploration`` times standard normals).
+      t: () the stride's start time.
+    """
+
+    step: jnp.ndarray
+    explore: jnp.ndarray
+    t: jnp.ndarray
+    config: object
+
+
+class LearnerInput(NamedTuple):
+    """``device.learner_state`` (components with ``learner_states``), at the stride's start
+    and end: outputs (k,), the entries the component appends to the learner's state.
+
+    Attributes:
+      t: () the mid-stance time.
+    """
+
+    t: jnp.ndarray
+    config: object
 
 
 # --- each step -------------------------------------------------------------------
@@ -221,8 +251,10 @@ class Learn(NamedTuple):
 
     Attributes:
       i: () int, the stride's 0-based index.
-      s, s_next: (5,) mid-stance states before and after the stride.
-      p_try: (8,) the controller tried.
+      s, s_next: (5 + k_s,) mid-stance states before and after the stride, with the
+        devices' ``learner_state`` entries appended (``Config.learner_states``).
+      p_try: (8 + k_c,) the controller tried, with the devices' tuned controls
+        (``Config.learner_controls``).
       J: () the sensed cost.
       stop: () bool, the walker has fallen (keep the window as it is).
     """

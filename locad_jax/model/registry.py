@@ -26,7 +26,8 @@ def register(component: Component, *, replace: bool = False) -> Component:
 
     Raises:
       ValueError: another component has the name (unless ``replace``), or its
-        parameter group or a record name is another component's.
+        parameter group or a record name is another component's (a variant sharing the
+        other's params class may share its group, and its records as the same objects).
     """
     if not isinstance(component, Component):
         raise TypeError(f"register: expected a locad_jax Component, got {type(component).__name__}")
@@ -36,10 +37,13 @@ def register(component: Component, *, replace: bool = False) -> Component:
                          "pass replace=True to replace it")
     others = [c for n, c in _REGISTRY.items() if n != component.name]
     for c in others:
-        if component.group is not None and c.group == component.group:
+        # A variant of a component may share its group (the same params class) and records.
+        if (component.group is not None and c.group == component.group
+                and c.params is not component.params):
             raise ValueError(f"component {component.name!r}: parameter group {component.group!r} "
                              f"belongs to component {c.name!r}")
-        clash = {r.name for r in c.records} & {r.name for r in component.records}
+        clash = {r.name for r in c.records} & {r.name for r in component.records
+                                                if r not in c.records}
         if clash:
             raise ValueError(f"component {component.name!r}: record {sorted(clash)[0]!r} is "
                              f"declared by component {c.name!r}")

@@ -7,14 +7,16 @@ calls a hook of the component(s) selected in one slot
 1-2.  ``learner.propose``: the gradient step (trust region)
 3-4.  ``memory.recall``: the step toward the remembered controller
 5.    ``pacing.command``: cues the walker tracks change ``p_good``; the
-      controller tried is ``p_try = p_good + exploration``
+      controller tried is ``p_try = p_good + exploration``; ``device.tune``: a
+      device with controls of its own in the learner's takes its step and exploration
 5b.   ``command.command``: modules in parallel (explicit feedback) change
       the command walked and (an option) what the learner records as tried
 6.    two steps, each: ``sensing.observe`` -> ``device.feedback`` ->
       controller (:mod:`locad_jax.model.controller`) -> ``swing.land`` ->
       ``device.stance`` -> plant (:mod:`locad_jax.model.walker`)
 7.    ``objective.cost``, then the sensed cost (sensory noise)
-8-11. ``learner.update``: the window and the refit
+8-11. ``learner.update``: the window and the refit (with the devices'
+      ``learner_state`` entries appended to the state, their tuned controls to p)
 12-13. ``memory.update``: memory formation; the next context, sensed
       ``pacing.update``, ``command.update``; every ``record`` hook
 
@@ -33,10 +35,13 @@ from . import constants as C
 from . import controller, records as rec_mod, schedule as sch, walker
 from .component import Start
 from .config import Config
-from .hooks import (AfterStride, Command, Cost, Feedback, Land, Learn, Observe, Pace, Propose,
-                    Recall, RecordInputs, Remember, Sense, Stance)
+from .hooks import (AfterStride, Command, Cost, Feedback, Land, Learn, LearnerInput, Observe,
+                    Pace, Propose, Recall, RecordInputs, Remember, Sense, Stance, Tune)
 from .noise import Noise
 from .params import Params
+
+#: Entries of the walker's controller p (the devices' tuned controls come after them).
+N_P = 8
 
 
 class Carry(NamedTuple):
@@ -181,6 +186,25 @@ def cost_inputs(outs, sensing, schedule, prev_t2, config) -> Cost:
                 jnp.where(jnp.isfinite(stance), stance, fallback))
 
 
+def _tuned(call: _Hooks, config: Config, step, explore, t):
+    """Step 5 for the devices with controls in the learner's (``Config.learner_controls``):
+    each takes its part of the learner's step (``step[8:]``) and of ``explore``; returns
+    the (k_c,) controls they try."""
+    out, at = [], 0
+    for d in config.slot("device"):
+        if d.learner_controls:
+            part = slice(at, at + d.learner_controls)
+            out.append(call(d, "tune", Tune(step[N_P:][part], explore[part], t, config)))
+            at += d.learner_controls
+    return jnp.concatenate(out)
+
+
+def _learner_state(call: _Hooks, config: Config, s, t):
+    """``s`` (5,) with the devices' ``learner_state`` entries at time ``t`` appended."""
+    return jnp.concatenate([s] + [call(d, "learner_state", LearnerInput(t, config))
+                                  for d in config.slot("device") if d.learner_states])
+
+
 def sensed_cost(J, z_mult, z_add, params):
     """The cost the learner senses: ``J (1 + s_mult z_mult) + s_add z_add``."""
     return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
@@ -196,15 +220,20 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     # 1-2. Exploration and the learner's gradient step.
     xi = params.exploration * z.explore
     proposal = call(learner, "propose", Propose(config))
+    extra = config.learner_controls
+    step, grad = ((proposal.step[:N_P], proposal.gradient[:N_P]) if extra
+                  else (proposal.step, proposal.gradient))
     # 3-4. Memory use.
     anchor = _context(config, states, schedule, carry.t, params).anchor
-    used = call(memory, "recall", Recall(carry.p_good, proposal.gradient, carry.last_J, p_default,
+    used = call(memory, "recall", Recall(carry.p_good, grad, carry.last_J, p_default,
                                          anchor, config))
     # 5. New controller (and the cues the walker tracks), and the one tried.
-    p_good = carry.p_good + used.dm + proposal.step
+    p_good = carry.p_good + used.dm + step
     for c in config.slot("pacing"):
         p_good = p_good + call(c, "command", Pace(carry.t, p_good, config))
     p_try = p_good + xi
+    if extra:   # the devices' own tuned controls, explored with the same sigma
+        q_try = _tuned(call, config, proposal.step, params.exploration * z.extra, carry.t)
     # 5b. Modules in parallel: the command walked, and what the learner records (p_try
     # unless a module's option says otherwise).
     p_cmd = p_learn = p_try
@@ -226,7 +255,13 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     stop = carry.fallen | fell
     # 8-11. The learner records the stride and refits (a fallen walker's window is kept).
-    call(learner, "update", Learn(i, carry.s, p_learn, s_next, J, stop, config))
+    x, x_next = carry.s, s_next
+    if config.learner_states:
+        x = _learner_state(call, config, carry.s, carry.t)
+        x_next = _learner_state(call, config, s_next, t_end)
+    if extra:
+        p_learn = jnp.concatenate([p_learn, q_try])
+    call(learner, "update", Learn(i, x, p_learn, x_next, J, stop, config))
     # 12-13. Memory formation, and the next context, sensed at the stride's end.
     call(memory, "update", Remember(i, p_good, J, used, p_default,
                                     _context(config, states, schedule, t_end, params).value,

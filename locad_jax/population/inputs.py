@@ -92,19 +92,20 @@ def check_keys(keys, batch=None):
     return arr
 
 
-def check_noise(noise, n_strides: int, batch: bool):
+def check_noise(noise, n_strides: int, batch: bool, n_extra: int = 0):
     """Explicit noise as float64 arrays, checked stream by stream (and participant by
-    participant in a population); returns ``(noise, batch size or None)``."""
+    participant in a population); returns ``(noise, batch size or None)``.
+    ``n_extra``: the size of the ``extra`` stream the configuration needs (0: none)."""
     if batch:
         size = int(np.shape(noise.explore)[0])
         for name, arr in zip(noise._fields, noise):
-            if np.shape(arr)[:1] != (size,):
+            if arr is not None and np.shape(arr)[:1] != (size,):
                 raise ValueError(f"noise stream {name!r}: expected a leading axis of {size}")
         for j in range(size):
-            noise_mod.validate(jax.tree_util.tree_map(lambda a: a[j], noise), n_strides)
+            noise_mod.validate(jax.tree_util.tree_map(lambda a: a[j], noise), n_strides, n_extra)
     else:
         size = None
-        noise_mod.validate(noise, n_strides)
+        noise_mod.validate(noise, n_strides, n_extra)
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), noise), size
 
 
@@ -160,7 +161,7 @@ def prepare(keys, params: Params, schedule, config: Config, *, noise=None, carry
     if not isinstance(config, Config):
         raise ValueError(f"config: expected locad_jax.Config, got {type(config).__name__}")
     if noise is not None:
-        noise, batch = check_noise(noise, config.n_strides, population)
+        noise, batch = check_noise(noise, config.n_strides, population, config.learner_controls)
         keys = None
     else:
         if keys is None:

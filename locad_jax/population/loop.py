@@ -65,6 +65,7 @@ def run(key, params, schedule, p_default, carry, noise, config, checkpoint: int 
     if carry is None:
         carry = init_carry(schedule, config, p_default, params)
     n, k = config.n_strides, config.record_every
+    n_extra = config.learner_controls
     nb = -(-n // k)
     start = carry.i
     end = start + n
@@ -81,7 +82,8 @@ def run(key, params, schedule, p_default, carry, noise, config, checkpoint: int 
         if zs is not None:
             return jax.tree_util.tree_map(lambda a: a[j], zs), drawn
         off = (c.i - start) % NOISE_BLOCK
-        drawn = lazy.when(off == 0, lambda: jax.vmap(lambda d: noise_mod.draw(key, c.i + d))(
+        drawn = lazy.when(off == 0, lambda: jax.vmap(
+            lambda d: noise_mod.draw(key, c.i + d, n_extra))(
             jnp.arange(NOISE_BLOCK, dtype=c.i.dtype)), drawn)
         return jax.tree_util.tree_map(lambda a: a[off], drawn), drawn
 
@@ -101,6 +103,8 @@ def run(key, params, schedule, p_default, carry, noise, config, checkpoint: int 
 
     drawn = None if noise is not None else noise_mod.from_flat(
         jnp.zeros((NOISE_BLOCK, noise_mod.N_DRAWS), jnp.float64))
+    if noise is None and n_extra:
+        drawn = drawn._replace(extra=jnp.zeros((NOISE_BLOCK, n_extra), jnp.float64))
     state = (carry, drawn)
     if checkpoint is None:
         state, recs = jax.lax.scan(block, state, blocks, length=nb)

@@ -57,12 +57,24 @@ from ..population.simulation import simulate_population_traced
 from ..population.streams import participant_keys
 from . import summary, writing
 from .experiments import Experiment, find
-from .measures import step_length_asymmetry
+from .measures import step_length_asymmetry, step_lengths
 
 #: Fewest valid strides a participant needs in the observed table.
 MIN_STRIDES = 10
-#: The table's columns that must be present, besides a stride's alignment.
+#: The table's columns that must be present, besides a stride's alignment and the
+#: asymmetry (or the step lengths it is made from, :data:`STEP_LENGTHS`).
 REQUIRED = ("participant", "step_length_asymmetry")
+#: Per-leg step lengths (m) an observed table may give instead of the asymmetry: the fast
+#: and slow leg's, or the left and right leg's with the fast leg named (``fast_leg``).
+STEP_LENGTHS = (("step_length_fast", "step_length_slow"),
+                ("step_length_left", "step_length_right"))
+#: What a fit compares (``target``): the step length asymmetry, or the fast and slow legs'
+#: step lengths in metres (the model's through the protocol's leg length).
+TARGETS = ("step_length_asymmetry", "step_lengths")
+#: Convention of the asymmetry made from per-leg lengths (the table's step_length_asymmetry).
+SLA_CONVENTION = ("eq. 9: (D_fast - D_slow) / (D_fast + D_slow); a leg's step length is the "
+                  "distance between the feet at that leg's heel strike (the model's: the step "
+                  "whose foot lands on that leg's belt), fast = the leg on the faster belt")
 #: How an observed row names its stride (one of them): the 0-based ``stride`` index; a
 #: ``phase`` label of the experiment and ``phase_stride`` (0: the phase's first stride,
 #: negative: counted from its end, -1 its last); or ``time_s``, seconds from the
@@ -84,10 +96,14 @@ INTERVAL = ("95% basic bootstrap over participants of the per-participant fits: 
 # --- Observed data ---------------------------------------------------------------
 
 def load_observed(path, experiment=None, format: str = "long", id_column: str | None = None,
-                  count_column: str | None = None):
+                  count_column: str | None = None, fast_leg: str | None = None):
     """Observed curves from a CSV (or Parquet) file, checked.
 
-    Columns ``participant`` and ``step_length_asymmetry`` are required, and
+    Columns ``participant`` and ``step_length_asymmetry`` are required (or, instead of the
+    asymmetry, per-leg step lengths in metres, :data:`STEP_LENGTHS`: ``step_length_fast``
+    and ``step_length_slow``, or ``step_length_left`` and ``step_length_right`` with
+    ``fast_leg`` "left"/"right" or a ``fast_leg`` column; the asymmetry is made from them
+    by :data:`SLA_CONVENTION`), and
     each row's stride: ``stride`` (0-based stride index, as the simulation's
     table) or, with ``experiment`` given, ``phase`` and ``phase_stride``, or
     ``time_s`` (:data:`ALIGNMENTS`, turned into ``stride`` by
@@ -122,7 +138,7 @@ def load_observed(path, experiment=None, format: str = "long", id_column: str | 
         df = from_wide(df, id_column, count_column, path)
     elif format != "long":
         raise ValueError(f"--format {format!r}: must be long or wide")
-    return check_observed(df, path, experiment)
+    return check_observed(df, path, experiment, fast_leg)
 
 
 #: Columns of a wide table holding the strides' values: ``stride0``, ``stride1``, ...
@@ -183,18 +199,63 @@ def _plain(x):
     return x.item() if hasattr(x, "item") else x
 
 
-def check_observed(df, where: str = "observed", experiment=None):
+def from_step_lengths(df, where: str = "observed", fast_leg: str | None = None):
+    """``df`` with ``step_length_asymmetry`` (and ``step_length_fast``/``_slow``, m) made
+    from per-leg step lengths (:data:`STEP_LENGTHS`, :data:`SLA_CONVENTION`); unchanged
+    if it has the asymmetry. ValueError naming the column and row of a bad length."""
+    import pandas as pd
+
+    if "step_length_asymmetry" in df.columns:
+        return df
+    cols = set(df.columns)
+    if set(STEP_LENGTHS[1]) <= cols and not set(STEP_LENGTHS[0]) <= cols:
+        legs = df["fast_leg"] if "fast_leg" in cols and fast_leg is None else \
+            pd.Series(fast_leg, index=df.index, dtype=object)
+        if legs.isna().all():
+            raise ValueError(f"{where}: columns 'step_length_left', 'step_length_right': name "
+                             "the leg on the faster belt (--fast-leg left|right, or a column "
+                             "'fast_leg')")
+        bad = ~legs.isin(["left", "right"])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: fast leg {_plain(legs.iloc[i])!r} in row "
+                             f"{int(df[ROW].iloc[i])}: must be left or right")
+        left = (legs == "left").to_numpy()
+        df = df.assign(step_length_fast=np.where(left, df["step_length_left"],
+                                                 df["step_length_right"]),
+                       step_length_slow=np.where(left, df["step_length_right"],
+                                                 df["step_length_left"]))
+    elif not set(STEP_LENGTHS[0]) <= cols:
+        raise ValueError(f"{where}: column 'step_length_asymmetry' is missing (or per-leg "
+                         "step lengths in metres: step_length_fast + step_length_slow, or "
+                         "step_length_left + step_length_right with the fast leg named; "
+                         f"found: {', '.join(map(str, df.columns))})")
+    for col in STEP_LENGTHS[0]:
+        num = pd.to_numeric(df[col], errors="coerce")
+        bad = (num.isna() & df[col].notna()) | (num <= 0) | ~np.isfinite(num.fillna(1.0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: column {col!r} must hold step lengths > 0 (m), got "
+                             f"{_plain(df[col].iloc[i])!r} in row {int(df[ROW].iloc[i])}")
+        df[col] = num.astype(float)
+    f, sl = df["step_length_fast"], df["step_length_slow"]
+    return df.assign(step_length_asymmetry=(f - sl) / (f + sl))
+
+
+def check_observed(df, where: str = "observed", experiment=None, fast_leg: str | None = None):
     """The checks and cleaning of :func:`load_observed` on a DataFrame (``where``
     names it in messages)."""
     import pandas as pd
 
     df = df.copy()
+    df[ROW] = (df.pop("_file_row").to_numpy() if "_file_row" in df.columns
+               else np.arange(1, len(df) + 1))
+    if "participant" in df.columns:
+        df = from_step_lengths(df, where, fast_leg)
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
         raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
-                         f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns))})")
-    df[ROW] = (df.pop("_file_row").to_numpy() if "_file_row" in df.columns
-               else np.arange(1, len(df) + 1))
+                         f"{', '.join(REQUIRED)}; found: {', '.join(map(str, df.columns[:-1]))})")
     if "stride" not in df.columns:
         ways = " or ".join("+".join(a) for a in ALIGNMENTS)
         if not any(set(a) <= set(df.columns) for a in ALIGNMENTS[1:]):
@@ -389,14 +450,36 @@ def model_sla(records):
     return jnp.where(records["fallen"], jnp.nan, sla)
 
 
-def population_curve(records):
-    """(R,) mean of :func:`model_sla` over participants still walking (NaN where none is)."""
+def model_step_lengths(records, leg_length):
+    """(K, R, 2) the fast and the slow leg's step lengths (m) of the records ``theta_end``
+    and ``v_belt`` (fast: the step landing on the belt faster at the stride's start, belt 1
+    when tied; :data:`SLA_CONVENTION`), NaN from a participant's fall on."""
     import jax.numpy as jnp
 
-    sla = model_sla(records)
-    ok = jnp.isfinite(sla)
+    D = step_lengths(records["theta_end"]) * leg_length          # odd (lands on belt 2), even
+    v = records["v_belt"]
+    belt2_fast = (jnp.abs(v[..., 1]) > jnp.abs(v[..., 0]))[..., None]
+    fast_slow = jnp.where(belt2_fast, D, D[..., ::-1])
+    return jnp.where(records["fallen"][..., None], jnp.nan, fast_slow)
+
+
+def model_values(records, target: str = "step_length_asymmetry", leg_length=1.0):
+    """(K, R, C) what a fit compares (``target``, :data:`TARGETS`): C = 1, the step length
+    asymmetry (:func:`model_sla`), or C = 2, the fast and slow step lengths in metres."""
+    if target == "step_lengths":
+        return model_step_lengths(records, leg_length)
+    return model_sla(records)[..., None]
+
+
+def population_curve(records, target: str = "step_length_asymmetry", leg_length=1.0):
+    """(R, C) mean of :func:`model_values` over participants still walking (NaN where
+    none is)."""
+    import jax.numpy as jnp
+
+    y = model_values(records, target, leg_length)
+    ok = jnp.isfinite(y)
     n = ok.sum(axis=0)
-    return jnp.where(n > 0, jnp.where(ok, sla, 0.0).sum(axis=0) / jnp.maximum(n, 1), jnp.nan)
+    return jnp.where(n > 0, jnp.where(ok, y, 0.0).sum(axis=0) / jnp.maximum(n, 1), jnp.nan)
 
 
 class Problem(NamedTuple):
@@ -410,12 +493,14 @@ class Problem(NamedTuple):
     transforms: tuple     # Transform per fitted name
     scale: tuple          # per name: None, or (K,) per-participant factors (learning-rate spread)
     strides: np.ndarray   # (R,) observed stride indices (sorted, unique)
-    observed: np.ndarray  # (P, R) observed values (0 where missing)
-    weights: np.ndarray   # (U, P, R) weight of each observation in each unit's loss
+    observed: np.ndarray  # (P, R, C) observed values (0 where missing)
+    weights: np.ndarray   # (U, P, R, C) weight of each observation in each unit's loss
+    leg_length: object    # () the protocol's leg length (m)
+    target: str           # what is compared (TARGETS)
 
 
 def unit_losses(z, prob: Problem):
-    """``(losses (U,), curves (U, R))`` of each fit unit at free parameters ``z``
+    """``(losses (U,), curves (U, R, C))`` of each fit unit at free parameters ``z``
     (U, n): for unit u, the weighted mean squared difference between the model
     curve at ``z[u]`` (at the observed strides) and the observed values. The
     model runs U x K participants in one batch."""
@@ -435,11 +520,12 @@ def unit_losses(z, prob: Problem):
         sched = jax.tree_util.tree_map(tile, sched)
     res = simulate_population_traced(tile(prob.keys), params, sched, prob.config)
     recs = {k: jnp.reshape(v, (U, K) + v.shape[1:]) for k, v in res.records.items()}
-    curve = jax.vmap(population_curve)(recs)[:, prob.strides]          # (U, R)
+    curve = jax.vmap(lambda r: population_curve(r, prob.target, prob.leg_length))(
+        recs)[:, prob.strides]                                          # (U, R, C)
     curve = jnp.where(jnp.isfinite(curve), curve, 1.0)                  # all fell: a large miss
-    resid = curve[:, None, :] - prob.observed[None]                     # (U, P, R)
+    resid = curve[:, None] - prob.observed[None]                        # (U, P, R, C)
     w = prob.weights
-    return (w * resid ** 2).sum(axis=(1, 2)) / w.sum(axis=(1, 2)), curve
+    return (w * resid ** 2).sum(axis=(1, 2, 3)) / w.sum(axis=(1, 2, 3)), curve
 
 
 def loss_and_grad(z, prob: Problem):
@@ -452,7 +538,7 @@ def loss_and_grad(z, prob: Problem):
     return forward_gradients(lambda zz: unit_losses(zz, prob), z)
 
 
-_STATIC = ("config", "transforms")
+_STATIC = ("config", "transforms", "target")
 
 
 def _split(prob: Problem):
@@ -504,9 +590,18 @@ class FitResult(NamedTuple):
 
 
 def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
-            start_values=None, bounds=None):
+            start_values=None, bounds=None, target: str = "step_length_asymmetry"):
     """The :class:`Problem` of fitting ``names`` to ``observed`` (checked)."""
     import jax.numpy as jnp
+
+    if target not in TARGETS:
+        raise ValueError(f"fit target={target!r}: must be one of {', '.join(TARGETS)}")
+    columns = (["step_length_asymmetry"] if target == "step_length_asymmetry"
+               else list(STEP_LENGTHS[0]))
+    missing = [c for c in columns if c not in observed.columns]
+    if missing:
+        raise ValueError(f"fit target={target!r}: the observations have no column "
+                         f"{missing[0]!r} (give per-leg step lengths in metres)")
 
     trs = transforms(names, bounds)
     keys = participant_keys(seed, participants_model)
@@ -532,17 +627,20 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
     parts = list(dict.fromkeys(obs["participant"]))
     strides = np.unique(obs["stride"].to_numpy())
     P, R = len(parts), len(strides)
-    Y = np.zeros((P, R))
-    M = np.zeros((P, R))
+    C = len(columns)
+    Y = np.zeros((P, R, C))
+    M = np.zeros((P, R, C))
     pi = {p: j for j, p in enumerate(parts)}
     ri = np.searchsorted(strides, obs["stride"].to_numpy())
     pj = np.array([pi[p] for p in obs["participant"]])
-    Y[pj, ri] = obs["step_length_asymmetry"].to_numpy()
-    M[pj, ri] = 1.0
-    W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None]])   # group, then each
+    vals = obs[columns].to_numpy(float)
+    Y[pj, ri] = np.nan_to_num(vals)
+    M[pj, ri] = np.isfinite(vals)
+    W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None, None]])   # group, each
     return Problem(keys, params, schedule, config, tuple(trs),
                    tuple(None if x is None else jnp.asarray(x) for x in scale),
-                   jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W)), parts
+                   jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W),
+                   jnp.asarray(float(experiment.protocol.leg_length)), target), parts
 
 
 #: Without bounds, the starts of a parameter bounded below span this factor either side
@@ -580,8 +678,9 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         participant_starts: int = 1, iterations: int = 40,
         step: float = 0.1, tol: float = 0.03, bootstrap: int = 2000,
         start_values: dict | None = None, bounds: dict | None = None,
-        progress: bool = False) -> FitResult:
-    """Fit parameters to observed step length asymmetry, per participant and for the group.
+        progress: bool = False, target: str = "step_length_asymmetry") -> FitResult:
+    """Fit parameters to observed step length asymmetry (or step lengths), per participant
+    and for the group.
 
     Args:
       observed: a DataFrame (checked as :func:`load_observed`) or a file path.
@@ -606,6 +705,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
       bounds: ``{name: (lo, hi)}``: fit inside these bounds (and span them with
         the starts).
       progress: print one line per 10 iterations.
+      target: what is compared (:data:`TARGETS`): the step length asymmetry, or the fast
+        and slow legs' step lengths in metres (observations with per-leg lengths).
 
     Returns:
       :class:`FitResult`.
@@ -642,7 +743,7 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         raise ValueError(f"fit n_strides={n_strides}: participant {_plain(few.index[few < MIN_STRIDES][0])} "
                          f"keeps {int(few.min())} observed strides below it, needs {MIN_STRIDES}")
     prob, parts = problem(kept, exp, names, n_strides, seed, participants_model, start_values,
-                          bounds)
+                          bounds, target)
     trs = prob.transforms
     base = exp.params(**(start_values or {}))
     z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
@@ -666,7 +767,7 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     rows = len(unit)
     best_loss = np.full(rows, np.inf)
     best_z = np.asarray(z).copy()
-    best_curve = np.full((rows, len(prob.strides)), np.nan)
+    best_curve = np.full((rows,) + tuple(prob.observed.shape[1:]), np.nan)
     path = []
     t_fit = time.perf_counter()
     for it in range(iterations):
@@ -708,10 +809,18 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                           "loss": loss_u[1:], "converged": converged[1:]})
     labels = ["group"] + list(parts)
     R = len(prob.strides)
+    fitted = best_curve[pick]                                                   # (U, R, C)
+    columns = {"model": fitted[..., 0].reshape(-1)}
+    if target == "step_lengths":
+        f, sl = fitted[..., 0], fitted[..., 1]
+        columns = {"model": ((f - sl) / (f + sl)).reshape(-1),
+                   "model_step_length_fast": f.reshape(-1),
+                   "model_step_length_slow": sl.reshape(-1)}
     curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
-                           "stride": np.tile(np.asarray(prob.strides), U),
-                           "model": best_curve[pick].reshape(-1)})
-    info = {"method": METHOD, "interval": INTERVAL, "experiment": exp.name,
+                           "stride": np.tile(np.asarray(prob.strides), U), **columns})
+    info = {"method": METHOD, "interval": INTERVAL, "experiment": exp.name, "target": target,
+            "step_length_asymmetry": SLA_CONVENTION,
+            "leg_length_m": float(exp.protocol.leg_length),
             "experiment_spec": exp.to_dict(),
             "strides": n_strides, "seed": seed, "participants_model": participants_model,
             "starts": starts, "iterations": iterations, "step": step, "tol": tol,
@@ -766,7 +875,10 @@ def record(res: FitResult) -> dict:
         "experiment": res.info["experiment"], "experiment_spec": res.info["experiment_spec"],
         "strides": res.info["strides"],
         "seed": res.info["seed"], "participants_model": res.info["participants_model"],
-        "loss": res.loss, "loss_unit": "mean squared difference of step length asymmetry",
+        "loss": res.loss, "target": res.info["target"],
+        "loss_unit": ("mean squared difference of step length asymmetry"
+                      if res.info["target"] == "step_length_asymmetry" else
+                      "mean squared difference of the fast and slow step lengths (m^2)"),
         "converged": res.converged, "iterations": res.iterations,
         "ci_reliable": res.converged and len(parts) >= 2,
         "warnings": res.info["warnings"],
@@ -775,7 +887,7 @@ def record(res: FitResult) -> dict:
                                   zip(parts["participant"], parts["converged"])},
         "settings": {k: v for k, v in res.info.items()
                      if k not in ("method", "interval", "experiment", "experiment_spec",
-                                  "strides", "seed", "warnings",
+                                  "strides", "seed", "warnings", "target",
                                   "participants_model", "wall_s")},
         "wall_s": res.info["wall_s"], "version": __version__,
         "versions": {**summary.versions(), "optax": optax.__version__},
@@ -798,21 +910,29 @@ def figure(res: FitResult):
     fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.0 * rows), squeeze=False,
                              sharex=True, sharey=True)
     obs, cur = res.observed, res.curves
+    lengths = res.info.get("target") == "step_lengths"
+    series = ([("step_length_fast", "model_step_length_fast", "fast"),
+               ("step_length_slow", "model_step_length_slow", "slow")] if lengths
+              else [("step_length_asymmetry", "model", None)])
     label = ", ".join(f"{k}={v:.3g}" for k, v in res.values.items())
     ax = axes[0, 0]
-    ax.plot(obs.stride, obs.step_length_asymmetry, ".", ms=1.5, color="0.6")
-    mean = obs.groupby("stride").step_length_asymmetry.mean()
-    ax.plot(mean.index, mean.values, color="k", lw=0.8, label="observed mean")
     g = cur[cur.unit == "group"]
-    ax.plot(g.stride, g.model, color="C3", lw=1.2, label="fit")
+    for k, (o_col, m_col, leg) in enumerate(series):
+        ax.plot(obs.stride, obs[o_col], ".", ms=1.5, color="0.6")
+        mean = obs.groupby("stride")[o_col].mean()
+        ax.plot(mean.index, mean.values, color="k", lw=0.8,
+                label="observed mean" if k == 0 else None)
+        ax.plot(g.stride, g[m_col], color=f"C{3 + k}", lw=1.2,
+                label="fit" + (f" ({leg})" if leg else ""))
     ax.set_title(f"group: {label}", fontsize=7)
     ax.legend(fontsize=6, frameon=False)
     for j, p in enumerate(parts, start=1):
         ax = axes[j // cols, j % cols]
         o = obs[obs.participant == p]
         c = cur[cur.unit.astype(str) == str(p)]
-        ax.plot(o.stride, o.step_length_asymmetry, ".", ms=1.5, color="0.5")
-        ax.plot(c.stride, c.model, color="C0", lw=1.0)
+        for k, (o_col, m_col, _) in enumerate(series):
+            ax.plot(o.stride, o[o_col], ".", ms=1.5, color="0.5")
+            ax.plot(c.stride, c[m_col], color=f"C{k}", lw=1.0)
         r = res.participants.iloc[j - 1]
         ax.set_title(f"{p}: " + ", ".join(f"{k}={r[k]:.3g}" for k in res.names), fontsize=7)
     for ax in axes.flat[n:]:
@@ -820,7 +940,7 @@ def figure(res: FitResult):
     for ax in axes[-1]:
         ax.set_xlabel("stride", fontsize=7)
     for ax in axes[:, 0]:
-        ax.set_ylabel("step length asymmetry", fontsize=7)
+        ax.set_ylabel("step length (m)" if lengths else "step length asymmetry", fontsize=7)
     for ax in axes.flat:
         ax.tick_params(labelsize=6)
     fig.suptitle(f"locad fit {res.info['experiment']}: {', '.join(res.names)} "

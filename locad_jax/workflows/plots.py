@@ -88,6 +88,8 @@ EXTRA_PANELS = [
                            * C.time_unit(exp.protocol.leg_length), "impulse period")),
     Panel(("impulse_phase",), "impulse phase\n(fraction of stride,\n0: heel strike)",
           _has("impulse_phase"), lines=True, ref=lambda exp: (0.0, "heel strike")),
+    Panel(("impulse_lead",), "learned nominal lead\n(fraction of\nthe period)",
+          _has("impulse_lead"), lines=True),
     Panel(("proprio_correction_1", "proprio_correction_2"),
           "proprioceptive\ncorrection dv_k\n(non-dim sqrt(g L))", _has("proprio_correction_1")),
 ]

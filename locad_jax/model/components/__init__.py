@@ -14,6 +14,7 @@ sensing        ``velocity_noise``, :mod:`.sensing`, :mod:`.observer` (eqs. 10-11
 device         ``exo``,            :mod:`.devices` (Supp. Figs. 4, 7; Figs. 2d, 4e)
                ``exo_delayed``,
                ``exo_periodic``,
+               ``exo_periodic_learned``,
                ``exo_freq``
 swing          ``point_foot``      :mod:`.swing` (Fig. 2b)
 objective      ``energy_symmetry``, :mod:`.objectives`, :mod:`.task_error` (Fig. 8)
@@ -24,7 +25,7 @@ objective      ``energy_symmetry``, :mod:`.objectives`, :mod:`.task_error` (Fig.
 """
 
 from . import contexts, explicit, learner, memory, objectives, pacing, sensing, swing
-from .devices import DEVICES
+from .devices import DEVICES, periodic
 
 #: Built-in components in registration order (the order of ``Params``' groups).
 BUILTIN = (
@@ -32,5 +33,5 @@ BUILTIN = (
     *DEVICES[:3], swing.COMPONENT, explicit.COMPONENT,
     sensing.VELOCITY_NOISE, sensing.OBSERVER,
     objectives.ENERGY_SYMMETRY, objectives.ENERGY, objectives.SYMMETRY, objectives.TASK_ERROR,
-    DEVICES[3], pacing.METRONOME, objectives.STATE_ERROR,
+    DEVICES[3], pacing.METRONOME, objectives.STATE_ERROR, periodic.LEARNED,
 )

@@ -25,40 +25,42 @@ from ..hooks import Proposal
 #: Entries of the state used by the internal models: s without theta.
 STATE_DIMS = 4
 N_CONTROLS = 8
-
-
-#: Columns of a window row: x_i (4), p_try,i (8), x_{i+1} (4), J_i (1).
-COL_X, COL_P, COL_X_NEXT, COL_J = slice(0, 4), slice(4, 12), slice(12, 16), 16
+#: Entries of a window row without devices' learner entries: x_i (4), p_try,i (8),
+#: x_{i+1} (4), J_i (1). A device with ``learner_states`` k_s and ``learner_controls``
+#: k_c (:class:`~locad_jax.model.component.Component`) widens x by k_s and p by k_c.
 ROW = 17
+
+
+def dims(config):
+    """``(n_x, n_p)``: the learner's state and control sizes under ``config`` (static)."""
+    return STATE_DIMS + config.learner_states, N_CONTROLS + config.learner_controls
 
 
 class Window(NamedTuple):
     """Ring buffer of the last W strides' records; stride i is in row ``i % W``.
 
-    One (W, 17) array (a single in-place update per stride), read by name.
+    One (W, 2 n_x + n_p + 1) array (a single in-place update per stride), read by name;
+    (W, 17) without devices' learner entries.
     """
 
-    rows: jnp.ndarray     # (W, 17): x_i | p_try,i | x_{i+1} | J_i
+    rows: jnp.ndarray     # (W, 2 n_x + n_p + 1): x_i | p_try,i | x_{i+1} | J_i
 
-    @property
-    def x(self):          # (W, 4) mid-stance state x_i (s without theta)
-        return self.rows[:, COL_X]
+    def x(self, n_x: int = STATE_DIMS):        # (W, n_x) mid-stance state x_i (s without theta)
+        return self.rows[:, :n_x]
 
-    @property
-    def p(self):          # (W, 8) controller tried, p_try,i
-        return self.rows[:, COL_P]
+    def p(self, n_x: int = STATE_DIMS):        # (W, n_p) controller tried, p_try,i
+        return self.rows[:, n_x:-1 - n_x]
 
-    @property
-    def x_next(self):     # (W, 4) next mid-stance state x_{i+1}
-        return self.rows[:, COL_X_NEXT]
+    def x_next(self, n_x: int = STATE_DIMS):   # (W, n_x) next mid-stance state x_{i+1}
+        return self.rows[:, -1 - n_x:-1]
 
     @property
     def J(self):          # (W,) sensed cost J_i
-        return self.rows[:, COL_J]
+        return self.rows[:, -1]
 
 
 def window_row(s, p_try, s_next, J_i):
-    """The (17,) row of one stride."""
+    """The (2 n_x + n_p + 1,) row of one stride ((17,) without devices' entries)."""
     return jnp.concatenate([s[1:], p_try, s_next[1:], jnp.reshape(J_i, (1,))])
 
 
@@ -119,15 +121,17 @@ def _refresh_jvp(primals, tangents):
 class LearnerState(NamedTuple):
     """State of the learner."""
 
-    g: jnp.ndarray        # (8,) gradient estimate (0 until the window is full)
+    g: jnp.ndarray        # (n_p,) gradient estimate (0 until the window is full)
     window: Window
     moments: Moments      # of window.rows
 
 
-def init(window: int) -> LearnerState:
-    """Zero gradient and an empty window of ``window`` strides."""
+def init(window: int, n_x: int = STATE_DIMS, n_p: int = N_CONTROLS) -> LearnerState:
+    """Zero gradient and an empty window of ``window`` strides (state and control sizes
+    ``n_x``, ``n_p``: :func:`dims`)."""
     z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
-    return LearnerState(z(N_CONTROLS), Window(z(window, ROW)), Moments(z(ROW), z(ROW, ROW)))
+    row = 2 * n_x + n_p + 1
+    return LearnerState(z(n_p), Window(z(window, row)), Moments(z(row), z(row, row)))
 
 
 def from_window(g, rows) -> LearnerState:
@@ -182,10 +186,11 @@ def least_squares(Z, Y, valid=True, newest=-1):
 
 
 def asymptotic_gradient(A, B, F, G, internal_model: bool):
-    """Gradient of the steady-state cost (eq. 7): (8,).
+    """Gradient of the steady-state cost (eq. 7): (n_p,).
 
     Args:
-      A: (4, 4), B: (4, 8) dynamics model; F: (4,), G: (8,) cost model.
+      A: (n_x, n_x), B: (n_x, n_p) dynamics model; F: (n_x,), G: (n_p,) cost model
+      (n_x = 4, n_p = 8 without devices' learner entries).
       internal_model: static; False returns G (one-stride gradient).
     """
     if not internal_model:
@@ -195,9 +200,10 @@ def asymptotic_gradient(A, B, F, G, internal_model: bool):
 
 
 def model_gradient(beta, internal_model: bool):
-    """The gradient (8,) from the fitted coefficients ``beta`` (12, 5) of
-    ``[x_next | J]`` on ``[x | p]`` (:func:`asymptotic_gradient`)."""
-    nx = STATE_DIMS
+    """The gradient (n_p,) from the fitted coefficients ``beta`` (n_x + n_p, n_x + 1) of
+    ``[x_next | J]`` on ``[x | p]`` (:func:`asymptotic_gradient`; (12, 5) without devices'
+    learner entries)."""
+    nx = beta.shape[1] - 1
     A, B = beta[:nx, :nx].T, beta[nx:, :nx].T
     F, G = beta[:nx, nx], beta[nx:, nx]
     return asymptotic_gradient(A, B, F, G, internal_model)
@@ -216,7 +222,11 @@ def gradient_step(g, learning_rate, radius, relax: float = 0.0):
 
 
 def propose(state: LearnerState, params, relax: float = 0.0):
-    """Steps 1-2: the gradient step with its trust region ``r = rho sigma sqrt(8)``: (8,)."""
+    """Steps 1-2: the gradient step with its trust region ``r = rho sigma sqrt(8)``: (n_p,).
+
+    The radius is the release's for its 8 controls whatever devices add to them (a
+    device's tuned controls share the step's length with the walker's).
+    """
     radius = params.trust_region * params.exploration * math.sqrt(N_CONTROLS)
     return gradient_step(state.g, params.learning_rate, radius, relax)
 
@@ -227,8 +237,9 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     Args:
       state: learner state before stride ``i``.
       i: () int, 0-based stride index.
-      s, s_next: (5,) mid-stance states before and after the stride.
-      p_try: (8,) controller tried; J: () sensed cost.
+      s, s_next: (1 + n_x,) mid-stance states before and after the stride (theta first,
+        dropped; devices' learner entries last).
+      p_try: (n_p,) controller tried; J: () sensed cost.
       keep: () bool; where True (a fallen walker) the window row is not overwritten.
       params: traced parameters; config: static configuration.
 
@@ -243,8 +254,9 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     # moments: slid every stride, computed afresh once the whole window has been replaced
     mom = refresh(slide(state.moments, old, row, win.rows), win.rows, pos == W - 1)
     full = i + 1 > W
-    beta, _, res = fit(mom, row, COL_X_NEXT.start, full)
-    g_fit, resid = model_gradient(beta, config.internal_model), res[STATE_DIMS]
+    n_x = s.shape[0] - 1
+    beta, _, res = fit(mom, row, n_x + p_try.shape[0], full)
+    g_fit, resid = model_gradient(beta, config.internal_model), res[n_x]
     if config.prediction_error_gate:
         thr = params.prediction_error_threshold
         if config.relax:   # smooth gate on the scale of the threshold (an infinite one: open)
@@ -268,7 +280,7 @@ def _update(state: LearnerState, inputs, params):
 
 
 def _record(state: LearnerState, inputs, params):
-    return state, {"grad": state.g}
+    return state, {"grad": state.g[:N_CONTROLS]}
 
 
 #: The release's learner: rolling least squares over ``Config.window`` strides, the
@@ -276,8 +288,9 @@ def _record(state: LearnerState, inputs, params):
 COMPONENT = Component(
     "least_squares", "learner",
     hooks={"propose": _propose, "update": _update, "record": _record},
-    init=lambda params, start: init(start.config.window),
+    init=lambda params, start: init(start.config.window, *dims(start.config)),
     records=(Record("grad", (N_CONTROLS,), "cost units per controller unit",
-                    "the learner's gradient estimate after the stride (0 until the window is full)"),),
+                    "the learner's gradient estimate after the stride (0 until the window is "
+                    "full), with respect to the walker's 8 controls"),),
     doc="rolling least squares over the last W strides, eq. 7's asymptotic gradient",
 )

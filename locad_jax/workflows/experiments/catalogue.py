@@ -187,6 +187,29 @@ _ALL += [_periodic(tag, period, learn) for learn in (True, False)
          for tag, period in (("faster", 3.53), ("slower", 3.83))]
 
 
+# The Methods' wiring of the same device (docs/beyond/periodic-exo.md, "The phase in the
+# learner"): the impulse phase in the learner's state, the nominal lead in the controller it
+# tunes (device exo_periodic_learned), the lead starting 0.2 of a period after heel strike,
+# over 2000 strides (chosen: long enough for the learner's capped steps to move the lead).
+_PERIODIC_LONG = pr.Protocol([pr.Phase(30, -0.35, -0.35, "baseline"),
+                              pr.Phase(2600, -0.35, -0.35, "adaptation")], ramp_s=3.0)
+
+
+def _periodic_learned(tag, period):
+    base = _periodic(tag, period)
+    return base._replace(
+        name=f"periodic-exo-{tag}-learned-lead",
+        description=base.description + "; the impulse phase in the learner's state and the "
+        "nominal lead in the controller it tunes, starting 0.2 of a period after heel strike, "
+        "2000 strides",
+        protocol=_PERIODIC_LONG, n_strides=2000,
+        settings={**base.settings, "exo_periodic.nominal_lead": round(0.92 + 0.2 * period, 4)},
+        config={"devices": ("exo_periodic_learned",)}, records=("impulse_phase", "impulse_lead"))
+
+
+_ALL += [_periodic_learned(tag, period) for tag, period in (("faster", 3.53), ("slower", 3.83))]
+
+
 # Rival theories of split-belt adaptation (paper Figs. 8-9, docs/beyond/rival-theories.md):
 # the classic protocol under a theory of locad_jax.workflows.theories.
 

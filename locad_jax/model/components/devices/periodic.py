@@ -36,6 +36,17 @@ phase feedback, nor does any step before the first impulse (the phase is
 sensed from the impulses felt). With the gains at 0 the impulse is only a mechanical
 perturbation.
 
+Component ``exo_periodic_learned`` (the same parameters, group ``exo_periodic``) wires the
+phase into the learner as well (Methods: the perturbation is "an additional input state in
+the controller", and the learner tunes ``p = [u_nominal; s_nominal]``): it appends to the
+learner's state the phase ``phi = ((t_next - t) / T) mod 1`` at each stride's mid-stance
+(the time to the next impulse as a fraction of the period; 0 before the first impulse) and
+to its controller the nominal lead, ``c = tau_n / lead_unit`` (starting at
+``nominal_lead / lead_unit``), explored with the learner's sigma and moved by its steps;
+the controller's ``e`` uses the lead tried, ``lead_unit c_try``. Recorded per stride
+(``impulse_lead``): the nominal lead after the stride, ``lead_unit c / T``, as a fraction
+of the period.
+
 Recorded per stride (``impulse_phase``): the impulse's time after the
 stride's odd-step heel strike ``t_HS`` (the first step transition of the
 stride: the reference leg's push-off, the other foot landing) as a fraction
@@ -68,7 +79,8 @@ class PeriodicExoskeleton(NamedTuple):
     phase: Annotated[float, Spec("initial phase phi_0: the first impulse is at start_time + phase * period", "fraction of the period", 0.0, 1.0)] = 0.0
     start_time: Annotated[float, Spec("time t_on of the impulse train's origin (no impulse before)", _TIME, lo=0.0)] = 0.0
     phase_gain: Annotated[np.ndarray, Spec("controller gains (k_theta, k_P) on the impulse phase deviation f(e) (odd steps)", "(rad, push-off units) per period", shape=(2,))] = np.zeros(2)
-    nominal_lead: Annotated[float, Spec("tau_n: nominal time from the odd step's mid-stance to the impulse (its first half of stance: heel strike)", _TIME, 0.0, 10.0)] = 0.92
+    nominal_lead: Annotated[float, Spec("tau_n: nominal time from the odd step's mid-stance to the impulse (its first half of stance: heel strike); exo_periodic_learned: its initial value", _TIME, 0.0, 10.0)] = 0.92
+    lead_unit: Annotated[float, Spec("exo_periodic_learned: time units of the lead per unit of the learner's control c = tau_n / lead_unit (its exploration is lead_unit sigma)", _TIME, 1e-3, 1e3)] = 1.0
 
 
 class ImpulseTrain(NamedTuple):
@@ -118,16 +130,26 @@ def phase_input(e):
     return jnp.sin(a) * (1.0 + jnp.cos(a)) / (4.0 * jnp.pi)
 
 
-def feedback(dev: PeriodicExoskeleton, state, t, step_odd: bool):
-    """Additive (theta_end, P) change of a step starting at mid-stance time ``t``: (2,)."""
+def feedback(dev: PeriodicExoskeleton, state, t, step_odd: bool, lead=None):
+    """Additive (theta_end, P) change of a step starting at mid-stance time ``t``: (2,)
+    (``lead``: the nominal lead tau_n, default ``dev.nominal_lead``)."""
     gain = jnp.asarray(dev.phase_gain)
     if not step_odd:
         return jnp.zeros_like(gain)
     f = train(dev)
     t_next, _ = f.next_impulse(t)
-    e = (t_next - t - dev.nominal_lead) / dev.period
+    e = (t_next - t - (dev.nominal_lead if lead is None else lead)) / dev.period
     on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)   # felt one already
     return gain * jnp.where(on, phase_input(jnp.where(on, e, 0.0)), 0.0)
+
+
+def phase(dev: PeriodicExoskeleton, t):
+    """``((t_next - t) / T) mod 1``: the next impulse's phase seen from time ``t``, 0 before
+    the first impulse (or without impulses)."""
+    f = train(dev)
+    t_next, _ = f.next_impulse(t)
+    on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)
+    return jnp.where(on, jnp.mod((jnp.where(on, t_next, t) - t) / dev.period, 1.0), 0.0)
 
 
 def impulse_phase(dev: PeriodicExoskeleton, t_hs, stride_time):
@@ -154,17 +176,73 @@ def _record(state, inputs, params):
                                                   inputs.t_end - inputs.t_start)}
 
 
+class Lead(NamedTuple):
+    """State of ``exo_periodic_learned``: the nominal lead's control ``c`` and the one tried
+    this stride (units of ``lead_unit``)."""
+
+    good: jnp.ndarray
+    tried: jnp.ndarray
+
+
+def _init_lead(params, start):
+    dev = params.exo_periodic
+    c = jnp.asarray(dev.nominal_lead / dev.lead_unit, jnp.float64)
+    return Lead(c, c)
+
+
+def _tune(state: Lead, inputs, params):
+    good = state.good + inputs.step[0]
+    tried = good + inputs.explore[0]
+    return Lead(good, tried), jnp.reshape(tried, (1,))
+
+
+def _learned_feedback(state: Lead, inputs, params):
+    dev = params.exo_periodic
+    return state, feedback(dev, state, inputs.t, inputs.step_odd, dev.lead_unit * state.tried)
+
+
+def _learner_state(state: Lead, inputs, params):
+    return state, jnp.reshape(phase(params.exo_periodic, inputs.t), (1,))
+
+
+def _learned_record(state: Lead, inputs, params):
+    dev = params.exo_periodic
+    return state, {**_record(state, inputs, params)[1],
+                   "impulse_lead": dev.lead_unit * state.good / dev.period}
+
+
+_PHASE_RECORD = Record(
+    "impulse_phase", (), "fraction of the stride", "the impulse's phase relative to the "
+    "stride's first heel strike", (
+        Column("impulse_phase", "periodic exoskeleton: the impulse's time after the stride's "
+               "first heel strike (end of the odd step's stance, the foot landing on belt 2) as "
+               "a fraction of the stride period, for the impulse within half a stride of it, in "
+               "[-0.5, 0.5); NaN where there is no impulse"),))
+
 COMPONENT = Component(
     "exo_periodic", "device", params=PeriodicExoskeleton,
     hooks={"stance": lambda state, inputs, params: (state, train(params.exo_periodic)),
            "feedback": _feedback, "record": _record},
-    records=(Record("impulse_phase", (), "fraction of the stride", "the impulse's phase "
-                    "relative to the stride's first heel strike", (
-                        Column("impulse_phase", "periodic exoskeleton: the impulse's time after "
-                               "the stride's first heel strike (end of the odd step's stance, the "
-                               "foot landing on belt 2) as a fraction of the stride period, for "
-                               "the impulse within half a stride of it, in [-0.5, 0.5); NaN where "
-                               "there is no impulse"),)),),
+    records=(_PHASE_RECORD,),
     events=events, active=magnitude_active,
     doc="brief propulsive impulses at fixed times, their phase a controller input (Fig. 2d)",
+)
+
+#: The periodic exoskeleton with its phase in the learner's state and the nominal lead in
+#: the controller the learner tunes (Methods: "an additional input state in the controller").
+LEARNED = Component(
+    "exo_periodic_learned", "device", params=PeriodicExoskeleton, group="exo_periodic",
+    hooks={"stance": lambda state, inputs, params: (state, train(params.exo_periodic)),
+           "feedback": _learned_feedback, "tune": _tune, "learner_state": _learner_state,
+           "record": _learned_record},
+    init=_init_lead, learner_states=1, learner_controls=1,
+    records=(_PHASE_RECORD, Record(
+        "impulse_lead", (), "fraction of the period", "the controller's nominal impulse lead "
+        "as the learner tuned it", (
+            Column("impulse_lead", "periodic exoskeleton with the lead learned: the nominal "
+                   "time from the odd step's mid-stance to the impulse after the stride, as a "
+                   "fraction of the impulse period"),))),
+    events=events, active=magnitude_active,
+    doc="the periodic exoskeleton with its phase in the learner's state and the nominal lead "
+        "tuned by the learner (Fig. 2d, Methods)",
 )

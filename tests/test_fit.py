@@ -147,7 +147,7 @@ def test_model_asymmetry_is_the_tables(observed):
     _, _, res, table = observed["classic-split-belt"]
     sla = np.asarray(fitting.model_sla(res.records)).reshape(-1)
     np.testing.assert_allclose(sla, table.step_length_asymmetry.to_numpy(), rtol=1e-14, atol=0)
-    curve = np.asarray(fitting.population_curve(res.records))
+    curve = np.asarray(fitting.population_curve(res.records))[:, 0]
     np.testing.assert_allclose(curve, table.groupby("stride").step_length_asymmetry.mean(),
                                rtol=1e-13, atol=1e-15)
 
@@ -463,3 +463,28 @@ def test_recovers_the_learning_rate_from_windows_of_per_leg_step_lengths(observe
     assert abs(res.values["learning_rate"] / true - 1) < 0.15
     assert {"model_step_length_fast", "model_step_length_slow"} <= set(res.curves.columns)
     assert res.info["target"] == "step_lengths"
+
+
+# --- fits that survive a rough objective (issue 23, item 7) ----------------------------
+
+@pytest.mark.slow
+def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_away(observed):
+    """Started at 100x the true learning rate (bounds 1e-6..1e-2), where the loss is flat
+    in it, Adam stays there; CMA-ES (15 generations) and a 20-cell grid (log-spaced over
+    the bounds: neighbouring cells a factor 1.58 apart) find the truth."""
+    exp, obs, _, _ = observed["learning-rate-lower"]
+    true = float(exp.params().learning_rate)
+    kw = dict(seed=1, participants_model=4, start_values={"learning_rate": 100 * true},
+              bounds={"learning_rate": (1e-6, 1e-2)}, starts=1)
+    got = {m: fitting.fit(obs, exp, ["learning_rate"], method=m, **kw, **extra)
+           for m, extra in (("gradient", {"iterations": 30}), ("cmaes", {"iterations": 15}),
+                            ("grid", {"grid": 20}))}
+    err = {m: got[m].values["learning_rate"] / true - 1 for m in got}
+    print("far start, relative error:", err, {m: round(r.info["wall_s"]) for m, r in got.items()})
+    assert abs(err["gradient"]) > 1.0                 # it stays near its start
+    assert abs(err["cmaes"]) < 0.15
+    assert abs(err["grid"]) < 0.3 and got["grid"].converged      # an interior cell
+    assert got["grid"].info["grid_points"] == 20
+    cells = np.asarray(got["grid"].info["grid_axes"]["learning_rate"])
+    np.testing.assert_allclose(cells[1:] / cells[:-1], 10 ** 0.2, rtol=1e-9)
+    assert "CMA-ES" in got["cmaes"].info["method"] and got["cmaes"].iterations == 15

@@ -292,7 +292,7 @@ def cmd_sweep(args):
 
 def cmd_fit(args):
     positive(strides=args.strides, participants_model=args.participants_model,
-             starts=args.starts, iterations=args.iterations)
+             starts=args.starts, iterations=args.iterations, grid=args.grid)
     from ..workflows import fitting
     from ..workflows.experiments import find
 
@@ -313,14 +313,16 @@ def cmd_fit(args):
                           participants_model=args.participants_model, starts=args.starts,
                           iterations=args.iterations, start_values=start_values or None,
                           bounds=bounds or None, progress=not args.quiet,
-                          target=args.target)
+                          target=args.target, method=args.method, grid=args.grid)
     except KeyboardInterrupt:
         raise Interrupted("during the fit; no files were written") from None
     paths = fitting.write(res, out, {"command": ["locad", *args.argv],
                                      "observed": os.path.abspath(args.observed)})
     print(f"fit {exp.name}: {len(res.participants)} participants, "
-          f"{res.info['strides']} strides, K={args.participants_model}, "
-          f"{res.iterations} iterations in {res.info['wall_s']:.1f} s")
+          f"{res.info['strides']} strides, K={args.participants_model}, {args.method}: "
+          + (f"{res.info['grid_points']} grid cells" if args.method == "grid" else
+             f"{res.iterations} {'generations' if args.method == 'cmaes' else 'iterations'}")
+          + f" in {res.info['wall_s']:.1f} s")
     for n in res.names:
         lo, hi = res.ci[n]
         print(f"  {n}: group {res.values[n]:.4g} (95% CI {lo:.4g} .. {hi:.4g}), "

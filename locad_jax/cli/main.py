@@ -186,7 +186,14 @@ def parser() -> argparse.ArgumentParser:
                     "NAME at VALUE instead of the experiment's value (repeatable)")
     ft.add_argument("--bounds", action="append", metavar="NAME=LO:HI", help="fit NAME inside "
                     "[LO, HI] (within its range; repeatable)")
-    ft.add_argument("--iterations", type=int, default=40, help="Adam iterations")
+    ft.add_argument("--iterations", type=int, default=40, help="Adam iterations (gradient) or "
+                    "generations (cmaes)")
+    ft.add_argument("--method", choices=("gradient", "cmaes", "grid"), default="gradient",
+                    help="the optimiser: gradient (Adam, forward-mode gradients), cmaes "
+                    "(CMA-ES, each generation one batch) or grid (--grid cells per parameter "
+                    "over --bounds, each cell simulated once for every participant)")
+    ft.add_argument("--grid", type=int, default=20, metavar="N", help="grid method: cells per "
+                    "parameter")
     ft.add_argument("--out", help="output folder (default: runs/fit-<experiment>-<timestamp>)")
     return ap
 

@@ -88,6 +88,19 @@ METHOD = ("Adam (optax.adam) on the mean squared difference between the observed
           "participants with common random numbers (the same keys every evaluation); "
           "forward-mode gradients (jax.jvp); log space for positive parameters; several "
           "starts, the best kept")
+#: Cells per parameter of ``method="grid"`` (default: the follow-up work's 20 x 20).
+GRID = 20
+#: The optimisers (``fit(method=...)``, ``locad fit --method``) and their descriptions.
+METHODS = {
+    "gradient": METHOD,
+    "cmaes": ("CMA-ES (the cmaes package's CMA) in the free space, one run per fit unit and "
+              "start, every candidate of a generation simulated in one batch with common "
+              "random numbers; the best point seen is kept"),
+    "grid": ("every cell of a grid (cells per parameter over the bounds, evenly in log for a "
+             "scale spanning decades), each cell's K replicate simulations (common random "
+             "numbers) run once for all fit units; the best cell kept, flagged when on the "
+             "grid's edge"),
+}
 INTERVAL = ("95% basic bootstrap over participants of the per-participant fits: participants "
             "resampled with replacement, mean of their fitted values in the free (log) space, "
             "the group fit shifted by the 2.5/97.5 percentiles of that mean about its average")
@@ -556,6 +569,13 @@ def _loss_and_grad_flat(z, arrays, static):
 _loss_and_grad_jit = compiler.jit(_loss_and_grad_flat, static_argnames=("static",))
 
 
+def _losses_flat(z, arrays, static):
+    return unit_losses(z, Problem(**arrays, **dict(zip(_STATIC, static))))
+
+
+_losses_jit = compiler.jit(_losses_flat, static_argnames=("static",))
+
+
 # --- The fit ---------------------------------------------------------------------
 
 class FitResult(NamedTuple):
@@ -678,7 +698,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         participant_starts: int = 1, iterations: int = 40,
         step: float = 0.1, tol: float = 0.03, bootstrap: int = 2000,
         start_values: dict | None = None, bounds: dict | None = None,
-        progress: bool = False, target: str = "step_length_asymmetry") -> FitResult:
+        progress: bool = False, target: str = "step_length_asymmetry",
+        method: str = "gradient", grid: int = GRID) -> FitResult:
     """Fit parameters to observed step length asymmetry (or step lengths), per participant
     and for the group.
 
@@ -694,8 +715,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         ``start_values``, then points spanning each parameter's range:
         :func:`start_points`); the lowest loss reached is kept.
       participant_starts: starting points of each participant's fit (the
-        first of the group's).
-      iterations: Adam iterations.
+        first of the group's; gradient method).
+      iterations: Adam iterations (gradient) or generations (cmaes).
       step: Adam's step size in the free space (cosine-decayed to 10%).
       tol: converged when the last 5 iterates of the kept run lie within
         ``tol`` of the kept point in the free space (3% in log space); never
@@ -707,12 +728,14 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
       progress: print one line per 10 iterations.
       target: what is compared (:data:`TARGETS`): the step length asymmetry, or the fast
         and slow legs' step lengths in metres (observations with per-leg lengths).
+      method: the optimiser (:data:`METHODS`): ``"gradient"`` (Adam), ``"cmaes"`` (CMA-ES
+        from ``starts`` points for the group, one for each participant) or ``"grid"``
+        (``grid`` cells per parameter; ``starts`` and ``iterations`` unused).
+      grid: cells per parameter of the grid method.
 
     Returns:
       :class:`FitResult`.
     """
-    import jax.numpy as jnp
-    import optax
     import pandas as pd
 
     t0 = time.perf_counter()
@@ -722,7 +745,10 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     elif ROW not in observed.columns:   # not checked yet (load_observed adds ROW)
         observed = check_observed(observed, experiment=exp)
     names = tuple(names)
+    if method not in METHODS:
+        raise ValueError(f"fit method={method!r}: must be one of {', '.join(METHODS)}")
     for flag, v, lo in (("participants_model", participants_model, 1), ("starts", starts, 1),
+                        ("grid", grid, 2),
                         ("participant_starts", participant_starts, 1),
                         ("iterations", iterations, 1), ("bootstrap", bootstrap, 0)):
         if not isinstance(v, (int, np.integer)) or v < lo:
@@ -752,17 +778,85 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         raise ValueError(f"fit {bad.name}: its starting value is on or outside its range's "
                          "edge (or its bounds); give a start inside them")
     U = 1 + len(parts)
-    # Rows of the batch: the group from `starts` points, each participant from
-    # `participant_starts` of them (the first ones); Adam is elementwise, so every
-    # row is an independent run.
     pts = start_points(z0, max(starts, participant_starts), trs)
+    if method == "gradient":
+        found = _gradient(prob, pts, U, starts, participant_starts, iterations, step, tol,
+                          progress)
+    elif method == "cmaes":
+        found = _cmaes(prob, pts, U, starts, iterations, tol, seed, progress)
+    else:
+        found = _grid(prob, trs, z0, grid, progress)
+    zb, loss_u, converged = found.z, found.loss, found.converged
+    values = np.stack([np.asarray(tr.from_free(zb[:, i])) for i, tr in enumerate(trs)], axis=1)
+    rng = np.random.default_rng(seed)
+    ci = {}
+    for i, tr in enumerate(trs):
+        zi = zb[1:, i]
+        if len(parts) >= 2 and bootstrap > 0:
+            means = zi[rng.integers(0, len(zi), (bootstrap, len(zi)))].mean(axis=1)
+            q = np.percentile(means, [2.5, 97.5]) - means.mean()
+            lo_hi = [float(tr.from_free(zb[0, i] + d)) for d in q]
+        else:
+            lo_hi = [math.nan, math.nan]
+        ci[tr.name] = tuple(lo_hi)
+    table = pd.DataFrame({"participant": parts,
+                          **{tr.name: values[1:, i] for i, tr in enumerate(trs)},
+                          "loss": loss_u[1:], "converged": converged[1:]})
+    labels = ["group"] + list(parts)
+    R = len(prob.strides)
+    fitted = found.curve                                                        # (U, R, C)
+    columns = {"model": fitted[..., 0].reshape(-1)}
+    if target == "step_lengths":
+        f, sl = fitted[..., 0], fitted[..., 1]
+        columns = {"model": ((f - sl) / (f + sl)).reshape(-1),
+                   "model_step_length_fast": f.reshape(-1),
+                   "model_step_length_slow": sl.reshape(-1)}
+    curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
+                           "stride": np.tile(np.asarray(prob.strides), U), **columns})
+    info = {"method": METHODS[method], "optimiser": method, "interval": INTERVAL,
+            "experiment": exp.name, "target": target,
+            "step_length_asymmetry": SLA_CONVENTION,
+            "leg_length_m": float(exp.protocol.leg_length),
+            "experiment_spec": exp.to_dict(),
+            "strides": n_strides, "seed": seed, "participants_model": participants_model,
+            "starts": starts, "iterations": iterations, "step": step, "tol": tol,
+            "bootstrap": bootstrap, "observed_participants": len(parts),
+            "observed_rows": int(len(kept)),
+            "transforms": {tr.name: tr.kind for tr in trs},
+            "start_values": {tr.name: float(tr.from_free(z0[i])) for i, tr in enumerate(trs)},
+            "group_start_points": {tr.name: [float(tr.from_free(v)) for v in pts[:starts, i]]
+                                   for i, tr in enumerate(trs)},
+            "participant_starts": participant_starts, **found.info,
+            "bounds": {tr.name: [tr.lo, tr.hi] for tr in trs},
+            "warnings": fit_warnings(bool(converged[0]), converged[1:], parts, method),
+            "wall_s": time.perf_counter() - t0}
+    return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
+                     table, float(loss_u[0]), bool(converged[0]), found.iterations, curves,
+                     kept, info)
+
+
+class Found(NamedTuple):
+    """What an optimiser found, per fit unit (the group, then each participant)."""
+
+    z: np.ndarray          # (U, n) best point in the free space
+    loss: np.ndarray       # (U,) its loss
+    curve: np.ndarray      # (U, R, C) its model curve at the observed strides
+    converged: np.ndarray  # (U,) bool
+    iterations: int        # iterations (gradient), generations (cmaes) or 1 (grid)
+    info: dict             # method-specific settings and figures for fit.json
+
+
+def _gradient(prob, pts, U, starts, participant_starts, iterations, step, tol, progress):
+    """Adam from ``starts`` points for the group, ``participant_starts`` for each
+    participant, all as rows of one batch (Adam is elementwise: independent runs)."""
+    import jax.numpy as jnp
+    import optax
+
     unit = np.array([0] * starts + [u for u in range(1, U) for _ in range(participant_starts)])
     which = np.array(list(range(starts)) + list(range(participant_starts)) * (U - 1))
     z = jnp.asarray(pts[which])
     prob_b = prob._replace(weights=jnp.asarray(np.asarray(prob.weights)[unit]))
-    sched = optax.cosine_decay_schedule(step, iterations, alpha=0.1)
-    opt = optax.adam(sched)
-
+    opt = optax.adam(optax.cosine_decay_schedule(step, iterations, alpha=0.1))
     state = opt.init(z)
     rows = len(unit)
     best_loss = np.full(rows, np.inf)
@@ -788,64 +882,130 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                   f"({time.perf_counter() - t_fit:.0f} s)", flush=True)
     path = np.stack(path)                                                       # (T, rows, n)
     pick = np.array([np.flatnonzero(unit == u)[np.argmin(best_loss[unit == u])] for u in range(U)])
-    zb = best_z[pick]                                                           # (U, n)
+    zb = best_z[pick]
     moved = np.abs(path[-5:, pick] - zb[None]).max(axis=(0, 2))
-    loss_u = best_loss[pick]
-    converged = (moved < tol) & np.isfinite(loss_u) & (iterations >= 5)
-    values = np.stack([np.asarray(tr.from_free(zb[:, i])) for i, tr in enumerate(trs)], axis=1)
-    rng = np.random.default_rng(seed)
-    ci = {}
-    for i, tr in enumerate(trs):
-        zi = zb[1:, i]
-        if len(parts) >= 2 and bootstrap > 0:
-            means = zi[rng.integers(0, len(zi), (bootstrap, len(zi)))].mean(axis=1)
-            q = np.percentile(means, [2.5, 97.5]) - means.mean()
-            lo_hi = [float(tr.from_free(zb[0, i] + d)) for d in q]
-        else:
-            lo_hi = [math.nan, math.nan]
-        ci[tr.name] = tuple(lo_hi)
-    table = pd.DataFrame({"participant": parts,
-                          **{tr.name: values[1:, i] for i, tr in enumerate(trs)},
-                          "loss": loss_u[1:], "converged": converged[1:]})
-    labels = ["group"] + list(parts)
-    R = len(prob.strides)
-    fitted = best_curve[pick]                                                   # (U, R, C)
-    columns = {"model": fitted[..., 0].reshape(-1)}
-    if target == "step_lengths":
-        f, sl = fitted[..., 0], fitted[..., 1]
-        columns = {"model": ((f - sl) / (f + sl)).reshape(-1),
-                   "model_step_length_fast": f.reshape(-1),
-                   "model_step_length_slow": sl.reshape(-1)}
-    curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
-                           "stride": np.tile(np.asarray(prob.strides), U), **columns})
-    info = {"method": METHOD, "interval": INTERVAL, "experiment": exp.name, "target": target,
-            "step_length_asymmetry": SLA_CONVENTION,
-            "leg_length_m": float(exp.protocol.leg_length),
-            "experiment_spec": exp.to_dict(),
-            "strides": n_strides, "seed": seed, "participants_model": participants_model,
-            "starts": starts, "iterations": iterations, "step": step, "tol": tol,
-            "bootstrap": bootstrap, "observed_participants": len(parts),
-            "observed_rows": int(len(kept)),
-            "transforms": {tr.name: tr.kind for tr in trs},
-            "start_values": {tr.name: float(tr.from_free(z0[i])) for i, tr in enumerate(trs)},
-            "group_start_points": {tr.name: [float(tr.from_free(v)) for v in pts[:starts, i]]
-                                   for i, tr in enumerate(trs)},
-            "group_initial_losses": initial,
-            "group_start_losses": best_loss[:starts].tolist(),
-            "participant_starts": participant_starts,
-            "bounds": {tr.name: [tr.lo, tr.hi] for tr in trs},
-            "warnings": fit_warnings(bool(converged[0]), converged[1:], parts),
-            "first_iteration_s": t_first, "wall_s": time.perf_counter() - t0}
-    return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
-                     table, float(loss_u[0]), bool(converged[0]), iterations, curves,
-                     kept, info)
+    converged = (moved < tol) & np.isfinite(best_loss[pick]) & (iterations >= 5)
+    return Found(zb, best_loss[pick], best_curve[pick], converged, iterations,
+                 {"group_initial_losses": initial,
+                  "group_start_losses": best_loss[:starts].tolist(),
+                  "first_iteration_s": t_first})
 
 
-def fit_warnings(converged: bool, participants_converged, parts) -> list:
-    """What a reader of a fit must know: a group fit that did not converge (its
-    interval is then unreliable), participants whose fits did not."""
+def _curves(prob, z, chunk: int = 64):
+    """(M, R, C) model curves at free points ``z`` (M, n), ``chunk`` points per batch."""
+    import jax.numpy as jnp
+
     out = []
-    if not converged:
+    for lo in range(0, len(z), chunk):
+        zz = np.asarray(z[lo:lo + chunk])
+        pad = chunk - len(zz) if len(z) > chunk else 0    # one compiled shape for every chunk
+        zz = np.concatenate([zz, np.repeat(zz[-1:], pad, axis=0)]) if pad else zz
+        w = jnp.broadcast_to(prob.weights[:1], (len(zz),) + prob.weights.shape[1:])
+        _, curve = _losses_jit(jnp.asarray(zz), *_split(prob._replace(weights=w)))
+        out.append(np.asarray(curve)[:len(zz) - pad])
+    return np.concatenate(out)
+
+
+def _unit_losses_np(prob, curves):
+    """(M, U) loss of every unit at each of M curves (M, R, C) (as :func:`unit_losses`)."""
+    w = np.asarray(prob.weights)                                 # (U, P, R, C)
+    c = np.where(np.isfinite(curves), curves, 1.0)
+    r2 = (c[:, None, None] - np.asarray(prob.observed)[None, None]) ** 2   # (M, 1, P, R, C)
+    return (w[None] * r2).sum(axis=(2, 3, 4)) / w.sum(axis=(1, 2, 3))[None]
+
+
+def _cmaes(prob, pts, U, starts, generations, tol, seed, progress):
+    """CMA-ES (``cmaes.CMA``) per unit and start, every candidate of every unit and start
+    of a generation simulated as one batch (common random numbers); the best point seen
+    is kept."""
+    from cmaes import CMA
+
+    n = pts.shape[1]
+    sigma = max(0.25 * float(np.ptp(pts, axis=0).mean()), 1.0)   # free-space units
+    runs = [(u, k) for u in range(U) for k in range(starts if u == 0 else 1)]
+    opts = [CMA(mean=pts[k].copy(), sigma=float(sigma), seed=seed + 1000 * u + k,
+                population_size=max(4 + int(3 * math.log(n)), 6)) for u, k in runs]
+    lam = opts[0].population_size
+    best = {u: (np.inf, pts[0].copy(), None) for u in range(U)}
+    hist = []
+    t_fit = time.perf_counter()
+    for gen in range(generations):
+        cand = np.array([[o.ask() for _ in range(lam)] for o in opts])          # (S, lam, n)
+        curves = _curves(prob, cand.reshape(-1, n), chunk=len(runs) * lam)
+        losses = _unit_losses_np(prob, curves).reshape(len(runs), lam, U)
+        curves = curves.reshape(len(runs), lam, *curves.shape[1:])
+        for j, ((u, _), o) in enumerate(zip(runs, opts)):
+            f = np.where(np.isfinite(losses[j, :, u]), losses[j, :, u], np.inf)
+            o.tell([(cand[j, i], float(min(f[i], 1e300))) for i in range(lam)])
+            i = int(np.argmin(f))
+            if f[i] < best[u][0]:
+                best[u] = (f[i], cand[j, i].copy(), curves[j, i])
+        hist.append(np.array([best[u][1] for u in range(U)]))
+        if progress and (gen % 10 == 0 or gen == generations - 1):
+            print(f"  generation {gen + 1}/{generations}: group loss {best[0][0]:.4g} "
+                  f"({time.perf_counter() - t_fit:.0f} s)", flush=True)
+    hist = np.stack(hist)                                                       # (T, U, n)
+    zb = hist[-1]
+    moved = np.abs(hist[-5:] - zb[None]).max(axis=(0, 2))
+    loss = np.array([best[u][0] for u in range(U)])
+    converged = (moved < tol) & np.isfinite(loss) & (generations >= 5)
+    curve = np.stack([best[u][2] for u in range(U)])
+    return Found(zb, loss, curve, converged, generations,
+                 {"population_size": lam, "sigma0": float(sigma),
+                  "evaluations_per_generation": len(runs) * lam})
+
+
+def grid_axes(trs, z0, cells: int) -> list:
+    """Per parameter, the grid's ``cells`` cell centres in the free space: over bounds
+    ``[lo, hi]`` evenly in log when ``lo > 0`` and ``hi / lo >= 10`` (a scale spanning
+    decades, as a learning rate), else evenly; without an upper bound a factor
+    :data:`START_SPAN` either side of the start (log), unbounded +-max(|z0|, 1)."""
+    u = (np.arange(cells) + 0.5) / cells
+    axes = []
+    for i, tr in enumerate(trs):
+        if tr.kind == "logit":
+            if tr.lo > 0 and tr.hi / tr.lo >= 10:
+                values = tr.lo * (tr.hi / tr.lo) ** u
+            else:
+                values = tr.lo + (tr.hi - tr.lo) * u
+            axes.append(tr.to_free(values))
+        elif tr.kind == "log":
+            axes.append(z0[i] + math.log(START_SPAN) * (2 * u - 1))
+        else:
+            axes.append(z0[i] + max(abs(z0[i]), 1.0) * (2 * u - 1))
+    return axes
+
+
+def _grid(prob, trs, z0, cells: int, progress):
+    """Every unit's loss at every cell of a grid (:func:`grid_axes`), each cell simulated
+    once for all units; the best cell kept (not converged where on the grid's edge)."""
+    axes = grid_axes(trs, z0, cells)
+    z = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(trs))
+    t_fit = time.perf_counter()
+    curves = _curves(prob, z)
+    losses = _unit_losses_np(prob, curves)                                      # (M, U)
+    losses = np.where(np.isfinite(losses), losses, np.inf)
+    pick = np.argmin(losses, axis=0)
+    idx = np.stack(np.unravel_index(pick, (cells,) * len(trs)), axis=1)        # (U, n)
+    interior = np.all((idx > 0) & (idx < cells - 1), axis=1)
+    if progress:
+        print(f"  grid: {len(z)} cells in {time.perf_counter() - t_fit:.0f} s", flush=True)
+    return Found(z[pick], losses[pick, np.arange(len(pick))], curves[pick],
+                 interior & np.isfinite(losses[pick, np.arange(len(pick))]), 1,
+                 {"grid_cells": cells, "grid_points": int(len(z)),
+                  "grid_axes": {tr.name: [float(tr.from_free(v)) for v in axes[i]]
+                                for i, tr in enumerate(trs)}})
+
+
+def fit_warnings(converged: bool, participants_converged, parts, method: str = "gradient") -> list:
+    """What a reader of a fit must know: a group fit that did not converge (its
+    interval is then unreliable; for a grid: its best cell on the grid's edge),
+    participants whose fits did not."""
+    out = []
+    if not converged and method == "grid":
+        out.append("the group's best cell is on the grid's edge: the optimum may lie outside "
+                   "it; widen --bounds NAME=LO:HI")
+    elif not converged:
         out.append("the group fit did not converge: its value and its 95% interval are "
                    "unreliable; give more --iterations, more --starts, --start NAME=VALUE "
                    "nearer the optimum, or --bounds NAME=LO:HI")

@@ -488,3 +488,89 @@ def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_
     cells = np.asarray(got["grid"].info["grid_axes"]["learning_rate"])
     np.testing.assert_allclose(cells[1:] / cells[:-1], 10 ** 0.2, rtol=1e-9)
     assert "CMA-ES" in got["cmaes"].info["method"] and got["cmaes"].iterations == 15
+
+
+# --- metabolic energy time courses (issue 23, item 4) ----------------------------------
+
+def _energy_samples(table, exp, onset_phase="adaptation"):
+    """1 Hz samples of the table's calorimetry as percent change from the phase's first
+    stride, per participant: time_s, energy_percent_change."""
+    rows = []
+    for p, t in table.groupby("participant"):
+        t0 = t.time_s.to_numpy()
+        e = t.metabolic_rate_calorimetry.to_numpy()
+        ref = e[np.flatnonzero(t.phase.to_numpy() == onset_phase)[0]]
+        for ts in np.arange(np.ceil(t0[20]), t0[-1]):
+            k = np.searchsorted(t0, ts, side="right") - 1
+            rows.append({"participant": p, "time_s": ts,
+                         "energy_percent_change": 100 * (e[k] / ref - 1)})
+    return pd.DataFrame(rows)
+
+
+def test_energy_samples_in_one_stride_are_averaged(speed_changes, tmp_path):
+    exp, times, _ = speed_changes
+    t0, t1, _ = times
+    ts = np.concatenate([np.linspace(t0[k], t1[k], 4)[1:3] for k in range(5, 17)])  # 2 per stride
+    df = pd.DataFrame({"participant": 3, "time_s": ts, "energy_rate": np.arange(len(ts), dtype=float)})
+    got = fitting.load_energy(_write(tmp_path, "e.csv", df), exp)
+    np.testing.assert_array_equal(got.stride, np.arange(5, 17))
+    np.testing.assert_allclose(got.energy, np.arange(12) * 2 + 0.5)
+    assert "energy_rate" in got and fitting.ROW in got
+
+
+@pytest.mark.parametrize("df, match", [
+    (pd.DataFrame({"participant": [0], "time_s": [1.0]}), r"e\.csv: an energy table needs "
+     r"exactly one of the columns energy_percent_change, energy_rate"),
+    (pd.DataFrame({"participant": [0] * 12, "time_s": np.arange(12.0),
+                   "energy_rate": ["x"] + [1.0] * 11}),
+     r"e\.csv: column 'energy_rate' has a non-numeric value 'x' in row 1"),
+    (pd.DataFrame({"participant": [0] * 3, "time_s": np.arange(3.0), "energy_rate": 1.0}),
+     r"e\.csv: column 'energy_rate': participant 0 has 2 strides with a sample, needs at "
+     r"least 10"),                     # samples at 0, 1, 2 s: two strides of ~1.15 s
+    (pd.DataFrame({"participant": [0] * 3, "energy_rate": 1.0}),
+     r"e\.csv: column 'time_s' is missing"),
+])
+def test_energy_table_errors_name_file_row_and_column(speed_changes, tmp_path, df, match):
+    with pytest.raises(ValueError, match=match):
+        fitting.load_energy(_write(tmp_path, "e.csv", df), speed_changes[0])
+
+
+def test_energy_percent_change_needs_its_onset_phase():
+    exp = _short("classic-split-belt")
+    e = pd.DataFrame({"participant": 0, "stride": np.arange(12),
+                      "energy_percent_change": np.linspace(0, -5, 12)})
+    with pytest.raises(ValueError, match=r"energy_percent_change: name the phase it is "
+                                         r"relative to \(--energy-onset PHASE"):
+        fitting.fit(e, exp, target="energy", iterations=1)
+    with pytest.raises(ValueError, match=r"--energy-onset 'split': not a phase"):
+        fitting.fit(e, exp, target="energy", energy_onset="split", iterations=1)
+
+
+@pytest.mark.slow
+def test_model_energy_is_the_tables_calorimetry(observed):
+    exp, _, res, table = observed["classic-split-belt"]
+    tau = fitting.CALORIMETRY_TAU_S / fitting.C_.time_unit(exp.protocol.leg_length)
+    got = np.asarray(fitting.model_energy(res.records, -1, tau)).reshape(-1)
+    np.testing.assert_allclose(got, table.metabolic_rate_calorimetry, rtol=1e-13)
+    pct = np.asarray(fitting.model_energy(res.records, 40, tau))
+    lag = got.reshape(pct.shape)
+    np.testing.assert_allclose(pct, 100 * (lag / lag[:, 40:41] - 1), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_recovers_the_learning_rate_from_a_1hz_energy_time_course(observed, tmp_path):
+    """The calorimetry's percent change from the split, sampled at 1 Hz (time_s), fitted
+    alone (target energy): the learning rate within 20%; jointly with the asymmetry."""
+    exp, obs, _, table = observed["learning-rate-lower"]
+    energy = _energy_samples(table, exp)
+    path = _write(tmp_path, "energy.csv", energy)
+    true = float(exp.params().learning_rate)
+    kw = dict(seed=1, participants_model=4, starts=2, iterations=30,
+              start_values={"learning_rate": 1.5 * true}, energy_onset="adaptation")
+    alone = fitting.fit(path, exp, ["learning_rate"], target="energy", **kw)
+    joint = fitting.fit(obs, exp, ["learning_rate"], energy=path, energy_weight=1e-3, **kw)
+    err = {k: r.values["learning_rate"] / true - 1 for k, r in (("alone", alone), ("joint", joint))}
+    print("energy recovery, relative error:", err)
+    assert abs(err["alone"]) < 0.2 and abs(err["joint"]) < 0.15
+    assert alone.info["energy"]["column"] == "energy_percent_change"
+    assert "model_energy" in joint.curves and joint.info["energy"]["weight"] == 1e-3

@@ -304,8 +304,12 @@ def cmd_fit(args):
     if unknown:
         raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
     exp = find(args.experiment)
-    observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
-                                     args.count_column, args.fast_leg)
+    if args.target == "energy":
+        observed = fitting.load_energy(args.observed, exp)
+    else:
+        observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
+                                         args.count_column, args.fast_leg)
+    energy = None if args.energy is None else fitting.load_energy(args.energy, exp)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:
@@ -313,11 +317,15 @@ def cmd_fit(args):
                           participants_model=args.participants_model, starts=args.starts,
                           iterations=args.iterations, start_values=start_values or None,
                           bounds=bounds or None, progress=not args.quiet,
-                          target=args.target, method=args.method, grid=args.grid)
+                          target=args.target, method=args.method, grid=args.grid,
+                          energy=energy, energy_onset=args.energy_onset,
+                          energy_weight=args.energy_weight)
     except KeyboardInterrupt:
         raise Interrupted("during the fit; no files were written") from None
     paths = fitting.write(res, out, {"command": ["locad", *args.argv],
-                                     "observed": os.path.abspath(args.observed)})
+                                     "observed": os.path.abspath(args.observed),
+                                     **({"energy_file": os.path.abspath(args.energy)}
+                                        if args.energy else {})})
     print(f"fit {exp.name}: {len(res.participants)} participants, "
           f"{res.info['strides']} strides, K={args.participants_model}, {args.method}: "
           + (f"{res.info['grid_points']} grid cells" if args.method == "grid" else

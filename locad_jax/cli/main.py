@@ -167,10 +167,20 @@ def parser() -> argparse.ArgumentParser:
                     "row's number of strides (later stride columns are ignored)")
     ft.add_argument("--fast-leg", choices=("left", "right"), help="step_length_left/_right "
                     "tables: the leg on the faster belt (or a column fast_leg per row)")
-    ft.add_argument("--target", choices=("step_length_asymmetry", "step_lengths"),
+    ft.add_argument("--target", choices=("step_length_asymmetry", "step_lengths", "energy"),
                     default="step_length_asymmetry", help="what is fitted: the step length "
                     "asymmetry, or the fast and slow step lengths in metres (the model's "
-                    "through the protocol's leg length; needs per-leg lengths)")
+                    "through the protocol's leg length; needs per-leg lengths), or the energy "
+                    "alone (OBSERVED is then an energy table, as --energy)")
+    ft.add_argument("--energy", metavar="ENERGY.csv", help="an energy time course fitted "
+                    "jointly: columns participant, time_s (or stride, or phase and "
+                    "phase_stride) and energy_percent_change (from --energy-onset) or "
+                    "energy_rate (the model's units); against the model's rate through its "
+                    "calorimetry lag")
+    ft.add_argument("--energy-onset", metavar="PHASE", help="the phase whose first stride "
+                    "energy_percent_change is relative to")
+    ft.add_argument("--energy-weight", type=float, default=1.0, metavar="W", help="the "
+                    "energy's weight in the loss (step-length channels: 1)")
     ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
                     help="scalar parameters to fit (see `locad params`)")
     ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "

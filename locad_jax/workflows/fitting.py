@@ -48,7 +48,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import __version__
+from ..model import constants as C_
 from ..model.config import Config
+from ..model.walker import energy_rate
 from ..model.params import broadcast, flat_params, replace_params, specs, validate_params
 from ..numerics import compiler
 from ..population.differentiable import forward_gradients
@@ -57,7 +59,7 @@ from ..population.simulation import simulate_population_traced
 from ..population.streams import participant_keys
 from . import summary, writing
 from .experiments import Experiment, find
-from .measures import step_length_asymmetry, step_lengths
+from .measures import CALORIMETRY_TAU_S, calorimetry, step_length_asymmetry, step_lengths
 
 #: Fewest valid strides a participant needs in the observed table.
 MIN_STRIDES = 10
@@ -69,8 +71,13 @@ REQUIRED = ("participant", "step_length_asymmetry")
 STEP_LENGTHS = (("step_length_fast", "step_length_slow"),
                 ("step_length_left", "step_length_right"))
 #: What a fit compares (``target``): the step length asymmetry, or the fast and slow legs'
-#: step lengths in metres (the model's through the protocol's leg length).
-TARGETS = ("step_length_asymmetry", "step_lengths")
+#: step lengths in metres (the model's through the protocol's leg length), or the energy
+#: time course alone (the observations are an energy table, :func:`load_energy`).
+TARGETS = ("step_length_asymmetry", "step_lengths", "energy")
+#: Columns of an energy table (one of them): the percent change of the metabolic rate
+#: from the onset of a named phase, or the rate itself in the model's units (the table's
+#: ``metabolic_rate_calorimetry``, M g^1.5 L^0.5).
+ENERGY = ("energy_percent_change", "energy_rate")
 #: Convention of the asymmetry made from per-leg lengths (the table's step_length_asymmetry).
 SLA_CONVENTION = ("eq. 9: (D_fast - D_slow) / (D_fast + D_slow); a leg's step length is the "
                   "distance between the feet at that leg's heel strike (the model's: the step "
@@ -135,23 +142,89 @@ def load_observed(path, experiment=None, format: str = "long", id_column: str | 
         column, non-numeric or non-integer value, duplicated
         (participant, stride), too few strides, no data).
     """
-    import pandas as pd
-
     path = os.fspath(path)
-    try:
-        if path.endswith(".parquet"):
-            df = pd.read_parquet(path)
-        else:
-            df = pd.read_csv(path)
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such file") from None
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        raise ValueError(f"{path}: cannot read as a table: {err}") from None
+    df = _read_table(path)
     if format == "wide":
         df = from_wide(df, id_column, count_column, path)
     elif format != "long":
         raise ValueError(f"--format {format!r}: must be long or wide")
     return check_observed(df, path, experiment, fast_leg)
+
+
+def _read_table(path: str):
+    """A CSV (or Parquet) file as a DataFrame; ValueError naming the file."""
+    import pandas as pd
+
+    try:
+        if path.endswith(".parquet"):
+            return pd.read_parquet(path)
+        return pd.read_csv(path)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"{path}: cannot read as a table: {err}") from None
+
+
+def load_energy(path, experiment, where: str | None = None):
+    """An energy time course (a CSV or Parquet file, or a DataFrame), checked.
+
+    Columns: ``participant``, one of :data:`ENERGY` (``energy_percent_change``: percent
+    change of the metabolic rate from the onset of a phase named at the fit, or
+    ``energy_rate``: the rate in the model's units) and each sample's time: ``time_s``
+    (seconds from the protocol's start, as labs sample it, e.g. at 1 Hz), or ``stride``,
+    or ``phase`` + ``phase_stride`` (:data:`ALIGNMENTS`). Samples falling in one stride
+    are averaged; empty values are skipped; each participant needs :data:`MIN_STRIDES`
+    strides with a sample.
+
+    Returns:
+      DataFrame ``participant``, ``stride``, ``energy`` (the value), the energy column
+      under its own name, ``time_s`` where given (the samples' mean), :data:`ROW` (the
+      first sample's row).
+    """
+    import pandas as pd
+
+    if isinstance(path, pd.DataFrame):
+        df, where = path.copy(), where or "energy"
+    else:
+        where = where or os.fspath(path)
+        df = _read_table(os.fspath(path))
+    df[ROW] = np.arange(1, len(df) + 1)
+    if "participant" not in df.columns:
+        raise ValueError(f"{where}: column 'participant' is missing (found: "
+                         f"{', '.join(map(str, df.columns[:-1]))})")
+    cols = [c for c in ENERGY if c in df.columns]
+    if len(cols) != 1:
+        raise ValueError(f"{where}: an energy table needs exactly one of the columns "
+                         f"{', '.join(ENERGY)} (found: {', '.join(map(str, df.columns[:-1]))})")
+    col = cols[0]
+    if "stride" not in df.columns:
+        if not any(set(a) <= set(df.columns) for a in ALIGNMENTS[1:]):
+            raise ValueError(f"{where}: column 'time_s' is missing (each sample needs its "
+                             "time: time_s, or stride, or phase+phase_stride)")
+        df = align(df, experiment, where)
+    for c in ("stride", col):
+        num = pd.to_numeric(df[c], errors="coerce")
+        bad = num.isna() & df[c].notna() | ~np.isfinite(num.fillna(0.0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: column {c!r} has a non-numeric value "
+                             f"{_plain(df[c].iloc[i])!r} in row {int(df[ROW].iloc[i])}")
+        df[c] = num.astype(float)
+    df = df[df["stride"].notna() & df[col].notna() & df["participant"].notna()]
+    _integers(df, "stride", where, lo=0)
+    df = df.assign(stride=df["stride"].astype(np.int64), energy=df[col])
+    agg = {"energy": "mean", col: "mean", ROW: "min"}
+    if "time_s" in df.columns:
+        df = df.assign(time_s=pd.to_numeric(df["time_s"], errors="coerce"))
+        agg["time_s"] = "mean"
+    out = df.groupby(["participant", "stride"], sort=True, as_index=False).agg(agg)
+    counts = out.groupby("participant").size()
+    few = counts[counts < MIN_STRIDES]
+    if len(few) or out.empty:
+        who = f"participant {_plain(few.index[0])} has {int(few.iloc[0])}" if len(few) else "no"
+        raise ValueError(f"{where}: column {col!r}: {who} strides with a sample, needs at "
+                         f"least {MIN_STRIDES}")
+    return out
 
 
 #: Columns of a wide table holding the strides' values: ``stride0``, ``stride1``, ...
@@ -476,20 +549,45 @@ def model_step_lengths(records, leg_length):
     return jnp.where(records["fallen"][..., None], jnp.nan, fast_slow)
 
 
-def model_values(records, target: str = "step_length_asymmetry", leg_length=1.0):
-    """(K, R, C) what a fit compares (``target``, :data:`TARGETS`): C = 1, the step length
-    asymmetry (:func:`model_sla`), or C = 2, the fast and slow step lengths in metres."""
+def model_energy(records, onset: int = -1, tau: float = 1.0):
+    """(K, R) the energy rate as calorimetry sees it (the table's
+    ``metabolic_rate_calorimetry``: :func:`~locad_jax.workflows.measures.calorimetry` of the
+    stride energy rate, lag ``tau`` in time units), or its percent change from stride
+    ``onset`` (>= 0), per participant; NaN from a participant's fall on."""
+    import jax
+    import jax.numpy as jnp
+
+    rate = energy_rate(records["step_energy"], records["step_time"])
+    lagged = jax.vmap(lambda r, t: calorimetry(r, t, tau))(rate, records["t_end"])
+    if onset >= 0:
+        lagged = 100.0 * (lagged / lagged[:, onset:onset + 1] - 1.0)
+    return jnp.where(records["fallen"], jnp.nan, lagged)
+
+
+def model_values(records, target: str = "step_length_asymmetry", leg_length=1.0, energy=()):
+    """(K, R, C) what a fit compares (``target``, :data:`TARGETS`): the step length
+    asymmetry (:func:`model_sla`, one channel) or the fast and slow step lengths in metres
+    (two), then with ``energy = (onset, tau)`` the energy channel (:func:`model_energy`);
+    ``target="energy"``: the energy channel alone."""
+    import jax.numpy as jnp
+
+    out = []
     if target == "step_lengths":
-        return model_step_lengths(records, leg_length)
-    return model_sla(records)[..., None]
+        out.append(model_step_lengths(records, leg_length))
+    elif target != "energy":
+        out.append(model_sla(records)[..., None])
+    if energy:
+        out.append(model_energy(records, *energy)[..., None])
+    return jnp.concatenate(out, axis=-1)
 
 
-def population_curve(records, target: str = "step_length_asymmetry", leg_length=1.0):
+def population_curve(records, target: str = "step_length_asymmetry", leg_length=1.0,
+                     energy=()):
     """(R, C) mean of :func:`model_values` over participants still walking (NaN where
     none is)."""
     import jax.numpy as jnp
 
-    y = model_values(records, target, leg_length)
+    y = model_values(records, target, leg_length, energy)
     ok = jnp.isfinite(y)
     n = ok.sum(axis=0)
     return jnp.where(n > 0, jnp.where(ok, y, 0.0).sum(axis=0) / jnp.maximum(n, 1), jnp.nan)
@@ -509,7 +607,10 @@ class Problem(NamedTuple):
     observed: np.ndarray  # (P, R, C) observed values (0 where missing)
     weights: np.ndarray   # (U, P, R, C) weight of each observation in each unit's loss
     leg_length: object    # () the protocol's leg length (m)
-    target: str           # what is compared (TARGETS)
+    channel_weights: object  # (C,) weight of each channel's mean squared difference
+    target: str           # what the step-length channels compare (TARGETS)
+    energy: tuple         # () without an energy channel, else (onset stride or -1,
+                          #   calorimetry lag in time units): the last channel's model
 
 
 def unit_losses(z, prob: Problem):
@@ -533,12 +634,20 @@ def unit_losses(z, prob: Problem):
         sched = jax.tree_util.tree_map(tile, sched)
     res = simulate_population_traced(tile(prob.keys), params, sched, prob.config)
     recs = {k: jnp.reshape(v, (U, K) + v.shape[1:]) for k, v in res.records.items()}
-    curve = jax.vmap(lambda r: population_curve(r, prob.target, prob.leg_length))(
+    curve = jax.vmap(lambda r: population_curve(r, prob.target, prob.leg_length, prob.energy))(
         recs)[:, prob.strides]                                          # (U, R, C)
-    curve = jnp.where(jnp.isfinite(curve), curve, 1.0)                  # all fell: a large miss
-    resid = curve[:, None] - prob.observed[None]                        # (U, P, R, C)
-    w = prob.weights
-    return (w * resid ** 2).sum(axis=(1, 2, 3)) / w.sum(axis=(1, 2, 3)), curve
+    return _combine(curve, prob.observed, prob.weights, prob.channel_weights, jnp), curve
+
+
+def _combine(curve, observed, weights, channel_weights, xp):
+    """Per unit: the channels' weighted mean squared differences (``curve`` (U, R, C)
+    against ``observed`` (P, R, C), ``weights`` (U, P, R, C)), summed with
+    ``channel_weights`` (C,); a channel a unit does not observe adds 0."""
+    curve = xp.where(xp.isfinite(curve), curve, 1.0)                    # all fell: a large miss
+    resid = curve[:, None] - observed[None]                             # (U, P, R, C)
+    num = (weights * resid ** 2).sum(axis=(1, 2))                       # (U, C)
+    den = weights.sum(axis=(1, 2))
+    return (channel_weights[None, :] * num / xp.where(den > 0, den, 1.0)).sum(axis=-1)
 
 
 def loss_and_grad(z, prob: Problem):
@@ -551,7 +660,7 @@ def loss_and_grad(z, prob: Problem):
     return forward_gradients(lambda zz: unit_losses(zz, prob), z)
 
 
-_STATIC = ("config", "transforms", "target")
+_STATIC = ("config", "transforms", "target", "energy")
 
 
 def _split(prob: Problem):
@@ -610,14 +719,21 @@ class FitResult(NamedTuple):
 
 
 def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
-            start_values=None, bounds=None, target: str = "step_length_asymmetry"):
-    """The :class:`Problem` of fitting ``names`` to ``observed`` (checked)."""
+            start_values=None, bounds=None, target: str = "step_length_asymmetry",
+            energy=None, energy_onset: int = -1, energy_weight: float = 1.0):
+    """The :class:`Problem` of fitting ``names`` to ``observed`` (checked; None with
+    ``target="energy"``) and the energy table ``energy`` (:func:`load_energy`; its channel
+    weighted by ``energy_weight``, a percent change from stride ``energy_onset`` or, -1,
+    the rate itself)."""
     import jax.numpy as jnp
 
     if target not in TARGETS:
         raise ValueError(f"fit target={target!r}: must be one of {', '.join(TARGETS)}")
-    columns = (["step_length_asymmetry"] if target == "step_length_asymmetry"
-               else list(STEP_LENGTHS[0]))
+    if target == "energy" and energy is None:
+        raise ValueError("fit target='energy': give the energy table (--energy, or the "
+                         "observations as one)")
+    columns = ([] if target == "energy" else ["step_length_asymmetry"]
+               if target == "step_length_asymmetry" else list(STEP_LENGTHS[0]))
     missing = [c for c in columns if c not in observed.columns]
     if missing:
         raise ValueError(f"fit target={target!r}: the observations have no column "
@@ -640,27 +756,38 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
         else:
             scale.append(None)
     params = broadcast(params, participants_model)
+    record = ("theta_end", "v_belt", "fallen") + (
+        ("step_energy", "step_time", "t_end") if energy is not None else ())
     params, schedule, config, _ = check_run(
-        params, schedule, Config(n_strides=n_strides, record=("theta_end", "v_belt", "fallen"),
-                                 **experiment.config), participants_model)
-    obs = observed[observed["stride"] < n_strides]
-    parts = list(dict.fromkeys(obs["participant"]))
-    strides = np.unique(obs["stride"].to_numpy())
+        params, schedule, Config(n_strides=n_strides, record=record, **experiment.config),
+        participants_model)
+    tables = ([(observed[observed["stride"] < n_strides], columns)] if columns else []) + (
+        [(energy[energy["stride"] < n_strides], ["energy"])] if energy is not None else [])
+    parts = list(dict.fromkeys(p for t, _ in tables for p in t["participant"]))
+    strides = np.unique(np.concatenate([t["stride"].to_numpy() for t, _ in tables]))
     P, R = len(parts), len(strides)
-    C = len(columns)
+    C = sum(len(c) for _, c in tables)
     Y = np.zeros((P, R, C))
     M = np.zeros((P, R, C))
     pi = {p: j for j, p in enumerate(parts)}
-    ri = np.searchsorted(strides, obs["stride"].to_numpy())
-    pj = np.array([pi[p] for p in obs["participant"]])
-    vals = obs[columns].to_numpy(float)
-    Y[pj, ri] = np.nan_to_num(vals)
-    M[pj, ri] = np.isfinite(vals)
+    at = 0
+    for t, cols in tables:
+        ri = np.searchsorted(strides, t["stride"].to_numpy())
+        pj = np.array([pi[p] for p in t["participant"]])
+        vals = t[cols].to_numpy(float)
+        Y[pj, ri, at:at + len(cols)] = np.nan_to_num(vals)
+        M[pj, ri, at:at + len(cols)] = np.isfinite(vals)
+        at += len(cols)
     W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None, None]])   # group, each
+    cw = np.ones(C)
+    if energy is not None:
+        cw[-1] = energy_weight
+    tau = CALORIMETRY_TAU_S / C_.time_unit(experiment.protocol.leg_length)
     return Problem(keys, params, schedule, config, tuple(trs),
                    tuple(None if x is None else jnp.asarray(x) for x in scale),
                    jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W),
-                   jnp.asarray(float(experiment.protocol.leg_length)), target), parts
+                   jnp.asarray(float(experiment.protocol.leg_length)), jnp.asarray(cw), target,
+                   (int(energy_onset), float(tau)) if energy is not None else ()), parts
 
 
 #: Without bounds, the starts of a parameter bounded below span this factor either side
@@ -699,7 +826,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         step: float = 0.1, tol: float = 0.03, bootstrap: int = 2000,
         start_values: dict | None = None, bounds: dict | None = None,
         progress: bool = False, target: str = "step_length_asymmetry",
-        method: str = "gradient", grid: int = GRID) -> FitResult:
+        method: str = "gradient", grid: int = GRID, energy=None,
+        energy_onset: str | None = None, energy_weight: float = 1.0) -> FitResult:
     """Fit parameters to observed step length asymmetry (or step lengths), per participant
     and for the group.
 
@@ -732,6 +860,14 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         from ``starts`` points for the group, one for each participant) or ``"grid"``
         (``grid`` cells per parameter; ``starts`` and ``iterations`` unused).
       grid: cells per parameter of the grid method.
+      energy: an energy time course (:func:`load_energy`: a DataFrame or a file) fitted
+        jointly (``target="energy"``: ``observed`` is the energy table, fitted alone),
+        against the model's energy rate through its calorimetry lag at the observed
+        strides.
+      energy_onset: the phase whose first stride an ``energy_percent_change`` is relative
+        to (model and data alike).
+      energy_weight: the energy channel's weight: the loss is the step-length channels'
+        mean squared difference plus ``energy_weight`` times the energy's.
 
     Returns:
       :class:`FitResult`.
@@ -740,10 +876,20 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
 
     t0 = time.perf_counter()
     exp = experiment if isinstance(experiment, Experiment) else find(experiment)
-    if not isinstance(observed, pd.DataFrame):
+    if target == "energy":
+        observed, energy = None, observed
+    elif not isinstance(observed, pd.DataFrame):
         observed = load_observed(observed, exp)
     elif ROW not in observed.columns:   # not checked yet (load_observed adds ROW)
         observed = check_observed(observed, experiment=exp)
+    onset = -1
+    if energy is not None:
+        if not (isinstance(energy, pd.DataFrame) and "energy" in energy.columns):
+            energy = load_energy(energy, exp)
+        onset = _energy_onset(energy, exp, energy_onset)
+        if not (isinstance(energy_weight, (int, float)) and energy_weight > 0):
+            raise ValueError(f"fit energy_weight={energy_weight!r}: must be a number > 0")
+    tables = [t for t in (observed, energy) if t is not None]
     names = tuple(names)
     if method not in METHODS:
         raise ValueError(f"fit method={method!r}: must be one of {', '.join(METHODS)}")
@@ -753,23 +899,31 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                         ("iterations", iterations, 1), ("bootstrap", bootstrap, 0)):
         if not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"fit {flag}={v!r}: must be an integer >= {lo}")
-    beyond = observed[observed["stride"] >= exp.n_strides]
-    if len(beyond):
-        r = beyond.iloc[0]
-        raise ValueError(f"observed row {int(r[ROW])}: stride {int(r['stride'])} is beyond "
-                         f"experiment {exp.name!r}, which has {exp.n_strides} strides "
-                         f"(0 to {exp.n_strides - 1})")
-    last = int(observed["stride"].max())
+    for t in tables:
+        beyond = t[t["stride"] >= exp.n_strides]
+        if len(beyond):
+            r = beyond.iloc[0]
+            raise ValueError(f"observed row {int(r[ROW])}: stride {int(r['stride'])} is beyond "
+                             f"experiment {exp.name!r}, which has {exp.n_strides} strides "
+                             f"(0 to {exp.n_strides - 1})")
+    last = max(int(t["stride"].max()) for t in tables)
     n_strides = last + 1 if n_strides is None else int(n_strides)
     if n_strides < 1:
         raise ValueError(f"fit n_strides={n_strides}: must be >= 1")
-    kept = observed[observed["stride"] < n_strides]
-    few = kept.groupby("participant").size().reindex(observed["participant"].unique(), fill_value=0)
-    if (few < MIN_STRIDES).any():
-        raise ValueError(f"fit n_strides={n_strides}: participant {_plain(few.index[few < MIN_STRIDES][0])} "
-                         f"keeps {int(few.min())} observed strides below it, needs {MIN_STRIDES}")
-    prob, parts = problem(kept, exp, names, n_strides, seed, participants_model, start_values,
-                          bounds, target)
+    if onset >= n_strides:
+        raise ValueError(f"fit n_strides={n_strides}: the energy's onset (stride {onset}) is "
+                         "beyond it")
+    kept_tables = [t[t["stride"] < n_strides] for t in tables]
+    for t, k in zip(tables, kept_tables):
+        few = k.groupby("participant").size().reindex(t["participant"].unique(), fill_value=0)
+        if (few < MIN_STRIDES).any():
+            raise ValueError(f"fit n_strides={n_strides}: participant "
+                             f"{_plain(few.index[few < MIN_STRIDES][0])} keeps {int(few.min())} "
+                             f"observed strides below it, needs {MIN_STRIDES}")
+    kept = kept_tables[0]
+    prob, parts = problem(None if observed is None else kept, exp, names, n_strides, seed,
+                          participants_model, start_values, bounds, target,
+                          None if energy is None else kept_tables[-1], onset, energy_weight)
     trs = prob.transforms
     base = exp.params(**(start_values or {}))
     z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
@@ -811,10 +965,20 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         columns = {"model": ((f - sl) / (f + sl)).reshape(-1),
                    "model_step_length_fast": f.reshape(-1),
                    "model_step_length_slow": sl.reshape(-1)}
+    if energy is not None:
+        columns["model_energy"] = fitted[..., -1].reshape(-1)
+        if target == "energy":
+            columns["model"] = columns["model_energy"]
     curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
                            "stride": np.tile(np.asarray(prob.strides), U), **columns})
     info = {"method": METHODS[method], "optimiser": method, "interval": INTERVAL,
             "experiment": exp.name, "target": target,
+            "energy": None if energy is None else {
+                "column": "energy_percent_change" if onset >= 0 else "energy_rate",
+                "onset_phase": energy_onset, "onset_stride": onset, "weight": energy_weight,
+                "model": "the stride energy rate through the calorimetry lag "
+                         f"({CALORIMETRY_TAU_S:g} s), at the observed strides",
+                "rows": int(len(kept_tables[-1]))},
             "step_length_asymmetry": SLA_CONVENTION,
             "leg_length_m": float(exp.protocol.leg_length),
             "experiment_spec": exp.to_dict(),
@@ -833,6 +997,26 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
                      table, float(loss_u[0]), bool(converged[0]), found.iterations, curves,
                      kept, info)
+
+
+def _energy_onset(energy, exp, phase):
+    """The stride an ``energy_percent_change`` is relative to: the first of ``phase``
+    (-1 for an ``energy_rate``); ValueError naming what is missing."""
+    if "energy_percent_change" not in energy.columns:
+        if phase is not None:
+            raise ValueError(f"--energy-onset {phase!r}: only for energy_percent_change (the "
+                             "table gives energy_rate)")
+        return -1
+    if phase is None:
+        raise ValueError("energy_percent_change: name the phase it is relative to "
+                         f"(--energy-onset PHASE, a phase of experiment {exp.name!r})")
+    _, _, labels = stride_times(exp)
+    known = [lab for lab in dict.fromkeys(labels) if lab != "ramp"]
+    idx = np.flatnonzero(labels == phase)
+    if not len(idx):
+        raise ValueError(f"--energy-onset {phase!r}: not a phase of experiment {exp.name!r} "
+                         f"(its phases: {', '.join(map(str, known))})")
+    return int(idx[0])
 
 
 class Found(NamedTuple):
@@ -908,10 +1092,9 @@ def _curves(prob, z, chunk: int = 64):
 
 def _unit_losses_np(prob, curves):
     """(M, U) loss of every unit at each of M curves (M, R, C) (as :func:`unit_losses`)."""
-    w = np.asarray(prob.weights)                                 # (U, P, R, C)
-    c = np.where(np.isfinite(curves), curves, 1.0)
-    r2 = (c[:, None, None] - np.asarray(prob.observed)[None, None]) ** 2   # (M, 1, P, R, C)
-    return (w[None] * r2).sum(axis=(2, 3, 4)) / w.sum(axis=(1, 2, 3))[None]
+    obs, w, cw = (np.asarray(a) for a in (prob.observed, prob.weights, prob.channel_weights))
+    return np.stack([_combine(np.broadcast_to(c, (len(w),) + c.shape), obs, w, cw, np)
+                     for c in curves])
 
 
 def _cmaes(prob, pts, U, starts, generations, tol, seed, progress):
@@ -1035,10 +1218,13 @@ def record(res: FitResult) -> dict:
         "experiment": res.info["experiment"], "experiment_spec": res.info["experiment_spec"],
         "strides": res.info["strides"],
         "seed": res.info["seed"], "participants_model": res.info["participants_model"],
-        "loss": res.loss, "target": res.info["target"],
-        "loss_unit": ("mean squared difference of step length asymmetry"
-                      if res.info["target"] == "step_length_asymmetry" else
-                      "mean squared difference of the fast and slow step lengths (m^2)"),
+        "loss": res.loss, "target": res.info["target"], "energy": res.info["energy"],
+        "loss_unit": {"step_length_asymmetry": "mean squared difference of step length asymmetry",
+                      "step_lengths": "mean squared difference of the fast and slow step "
+                                      "lengths (m^2)",
+                      "energy": "mean squared difference of the energy"}[res.info["target"]]
+        + (" plus energy_weight x the energy's" if res.info["energy"] and
+           res.info["target"] != "energy" else ""),
         "converged": res.converged, "iterations": res.iterations,
         "ci_reliable": res.converged and len(parts) >= 2,
         "warnings": res.info["warnings"],
@@ -1047,7 +1233,7 @@ def record(res: FitResult) -> dict:
                                   zip(parts["participant"], parts["converged"])},
         "settings": {k: v for k, v in res.info.items()
                      if k not in ("method", "interval", "experiment", "experiment_spec",
-                                  "strides", "seed", "warnings", "target",
+                                  "strides", "seed", "warnings", "target", "energy",
                                   "participants_model", "wall_s")},
         "wall_s": res.info["wall_s"], "version": __version__,
         "versions": {**summary.versions(), "optax": optax.__version__},
@@ -1071,8 +1257,10 @@ def figure(res: FitResult):
                              sharex=True, sharey=True)
     obs, cur = res.observed, res.curves
     lengths = res.info.get("target") == "step_lengths"
+    energy = res.info.get("target") == "energy"
     series = ([("step_length_fast", "model_step_length_fast", "fast"),
                ("step_length_slow", "model_step_length_slow", "slow")] if lengths
+              else [("energy", "model_energy", None)] if energy
               else [("step_length_asymmetry", "model", None)])
     label = ", ".join(f"{k}={v:.3g}" for k, v in res.values.items())
     ax = axes[0, 0]
@@ -1100,7 +1288,9 @@ def figure(res: FitResult):
     for ax in axes[-1]:
         ax.set_xlabel("stride", fontsize=7)
     for ax in axes[:, 0]:
-        ax.set_ylabel("step length (m)" if lengths else "step length asymmetry", fontsize=7)
+        ax.set_ylabel("step length (m)" if lengths else
+                      res.info["energy"]["column"].replace("_", " ") if energy else
+                      "step length asymmetry", fontsize=7)
     for ax in axes.flat:
         ax.tick_params(labelsize=6)
     fig.suptitle(f"locad fit {res.info['experiment']}: {', '.join(res.names)} "

@@ -10,6 +10,7 @@ protocol's comes at stride ~555) and 400 strides show the adaptation.
 """
 
 import json
+import os
 import time
 
 import numpy as np
@@ -574,3 +575,43 @@ def test_recovers_the_learning_rate_from_a_1hz_energy_time_course(observed, tmp_
     assert abs(err["alone"]) < 0.2 and abs(err["joint"]) < 0.15
     assert alone.info["energy"]["column"] == "energy_percent_change"
     assert "model_energy" in joint.curves and joint.info["energy"]["weight"] == 1e-3
+
+
+# --- which theory explains the data (issue 23, item 8) ---------------------------------
+
+@pytest.fixture(scope="module")
+def theory_data():
+    """Observations simulated under two theories (4 participants, noise seed 0) of the
+    short-baseline classic split belt."""
+    from locad_jax.workflows import runner, theories
+
+    out = {}
+    for th in ("energy-plus-symmetry", "symmetry"):
+        exp = theories.apply(_short("classic-split-belt"), th)
+        table = runner.run(exp, 4, 0, N_STRIDES).table(exp.protocol)
+        out[th] = fitting.check_observed(
+            table[table.stride >= 20][["participant", "stride", "step_length_asymmetry"]])
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth", ["energy-plus-symmetry", "symmetry"])
+def test_theory_comparison_ranks_the_generating_theory_first(theory_data, truth, tmp_path):
+    from locad_jax.workflows import theory_comparison as tc
+
+    names = ["energy-plus-symmetry", "symmetry"]
+    table, fits = tc.compare(theory_data[truth], _short("classic-split-belt"), names, seed=1,
+                             participants_model=4, starts=1, iterations=20)
+    print(truth, table[["theory", "held_out_mse", "in_sample_mse", "aic", "p_vs_best"]])
+    assert table.theory.iloc[0] == truth
+    assert list(table["rank"]) == [1, 2] and set(table.theory) == set(names)
+    assert (table.held_out_mse >= table.in_sample_mse * 0.5).all()
+    assert table.k.tolist() == [len(fits[t].names) + 1 for t in table.theory]
+    ll = table.log_likelihood
+    np.testing.assert_allclose(table.aic, 2 * table.k - 2 * ll)
+    np.testing.assert_allclose(table.bic, table.k * np.log(table.n_observations) - 2 * ll)
+    assert "lambda_energy" in table.columns and np.isnan(
+        table.set_index("theory").loc["symmetry", "lambda_energy"])
+    paths = tc.write(table, fits, str(tmp_path))
+    assert pd.read_csv(paths[0]).theory.tolist() == table.theory.tolist()
+    assert all(os.path.getsize(p) > 500 for p in paths)

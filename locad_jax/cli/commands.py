@@ -290,12 +290,48 @@ def cmd_sweep(args):
                                       + [os.path.basename(f) for f in figs]))
 
 
+def _fit_theories(args, exp, observed, energy):
+    """``locad fit --theories``: the comparison's table, figure and record."""
+    from ..workflows import theory_comparison
+
+    names = [n.strip() for n in args.theories.split(",") if n.strip()]
+    out, _ = start(args, f"theories-{exp.name}")
+    try:
+        table, fits = theory_comparison.compare(
+            observed, exp, names, n_strides=args.strides, seed=args.seed,
+            participants_model=args.participants_model, starts=args.starts,
+            iterations=args.iterations, progress=not args.quiet, target=args.target,
+            method=args.method, grid=args.grid, energy=energy, energy_onset=args.energy_onset,
+            energy_weight=args.energy_weight)
+    except KeyboardInterrupt:
+        raise Interrupted("during the fits; no files were written") from None
+    paths = theory_comparison.write(table, fits, out, {"command": ["locad", *args.argv],
+                                                        "observed": os.path.abspath(args.observed)})
+    print(f"theories for {exp.name}: {len(fits)} fitted to "
+          f"{fits[names[0]].info['observed_participants']} participants, ranked by "
+          "leave-one-participant-out error:")
+    for _, r in table.iterrows():
+        note = "" if r["rank"] == 1 else (f", p = {r.p_vs_best:.2g} vs the best"
+                                          + (" (within the noise)" if r.within_noise else ""))
+        print(f"  {r['rank']}. {r.theory}: held-out {r.held_out_mse:.4g}, in-sample "
+              f"{r.in_sample_mse:.4g}, AIC {r.aic:.1f}, BIC {r.bic:.1f} ({r.parameters}){note}")
+    print(f"wrote {out}/" + ", ".join(os.path.basename(p) for p in paths))
+
+
 def cmd_fit(args):
     positive(strides=args.strides, participants_model=args.participants_model,
              starts=args.starts, iterations=args.iterations, grid=args.grid)
     from ..workflows import fitting
     from ..workflows.experiments import find
 
+    if args.theories:
+        from ..workflows import theories
+
+        if args.start or args.bounds:
+            raise ValueError("--start, --bounds: not with --theories (each theory's own "
+                             "parameters start at the experiment's values)")
+        for n in args.theories.split(","):
+            theories.get(n.strip())
     names = [n.strip() for n in args.fit.split(",")]
     start_values = parse_sets(args.start, flag="--start")
     bounds = parse_bounds(args.bounds)
@@ -310,6 +346,8 @@ def cmd_fit(args):
         observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
                                          args.count_column, args.fast_leg)
     energy = None if args.energy is None else fitting.load_energy(args.energy, exp)
+    if args.theories:
+        return _fit_theories(args, exp, observed, energy)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:

@@ -183,6 +183,11 @@ def parser() -> argparse.ArgumentParser:
                     "energy's weight in the loss (step-length channels: 1)")
     ft.add_argument("--fit", default="learning_rate", metavar="NAME[,NAME...]",
                     help="scalar parameters to fit (see `locad params`)")
+    ft.add_argument("--theories", metavar="NAME[,NAME...]", help="which theory explains the "
+                    "data: fit each theory's own free parameters (see `locad docs theories`) "
+                    "with leave-one-participant-out fits and write theories.csv (in-sample "
+                    "and held-out error, likelihood, AIC, BIC, a paired test against the "
+                    "best), theories.png and theories.json; --fit is then not used")
     ft.add_argument("--strides", type=int, help="strides simulated (default: up to the last "
                     "observed stride)")
     ft.add_argument("--seed", type=int, default=0, help="seed of the model participants' "

@@ -720,11 +720,13 @@ class FitResult(NamedTuple):
 
 def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
             start_values=None, bounds=None, target: str = "step_length_asymmetry",
-            energy=None, energy_onset: int = -1, energy_weight: float = 1.0):
+            energy=None, energy_onset: int = -1, energy_weight: float = 1.0,
+            units: str = "participants"):
     """The :class:`Problem` of fitting ``names`` to ``observed`` (checked; None with
     ``target="energy"``) and the energy table ``energy`` (:func:`load_energy`; its channel
     weighted by ``energy_weight``, a percent change from stride ``energy_onset`` or, -1,
-    the rate itself)."""
+    the rate itself). ``units``: the fit units after the group, each participant
+    (``"participants"``) or the group without each participant (``"leave-one-out"``)."""
     import jax.numpy as jnp
 
     if target not in TARGETS:
@@ -778,7 +780,10 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
         Y[pj, ri, at:at + len(cols)] = np.nan_to_num(vals)
         M[pj, ri, at:at + len(cols)] = np.isfinite(vals)
         at += len(cols)
-    W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None, None]])   # group, each
+    if units == "leave-one-out":
+        W = np.concatenate([M[None], M[None] * (1.0 - np.eye(P))[:, :, None, None]])
+    else:
+        W = np.concatenate([M[None], M[:, None] * np.eye(P)[:, :, None, None]])   # group, each
     cw = np.ones(C)
     if energy is not None:
         cw[-1] = energy_weight
@@ -827,7 +832,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         start_values: dict | None = None, bounds: dict | None = None,
         progress: bool = False, target: str = "step_length_asymmetry",
         method: str = "gradient", grid: int = GRID, energy=None,
-        energy_onset: str | None = None, energy_weight: float = 1.0) -> FitResult:
+        energy_onset: str | None = None, energy_weight: float = 1.0,
+        units: str = "participants") -> FitResult:
     """Fit parameters to observed step length asymmetry (or step lengths), per participant
     and for the group.
 
@@ -868,6 +874,10 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         to (model and data alike).
       energy_weight: the energy channel's weight: the loss is the step-length channels'
         mean squared difference plus ``energy_weight`` times the energy's.
+      units: ``"participants"``: after the group, each participant fitted alone;
+        ``"leave-one-out"``: the group without each participant (the ``participants``
+        table then holds those fits, ``info["held_out"]`` each participant's loss at the
+        fit without them; no bootstrap interval).
 
     Returns:
       :class:`FitResult`.
@@ -893,6 +903,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     names = tuple(names)
     if method not in METHODS:
         raise ValueError(f"fit method={method!r}: must be one of {', '.join(METHODS)}")
+    if units not in ("participants", "leave-one-out"):
+        raise ValueError(f"fit units={units!r}: must be participants or leave-one-out")
     for flag, v, lo in (("participants_model", participants_model, 1), ("starts", starts, 1),
                         ("grid", grid, 2),
                         ("participant_starts", participant_starts, 1),
@@ -923,7 +935,10 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     kept = kept_tables[0]
     prob, parts = problem(None if observed is None else kept, exp, names, n_strides, seed,
                           participants_model, start_values, bounds, target,
-                          None if energy is None else kept_tables[-1], onset, energy_weight)
+                          None if energy is None else kept_tables[-1], onset, energy_weight,
+                          units)
+    if units == "leave-one-out" and len(parts) < 2:
+        raise ValueError("fit units='leave-one-out': needs at least 2 participants")
     trs = prob.transforms
     base = exp.params(**(start_values or {}))
     z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
@@ -946,7 +961,7 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     ci = {}
     for i, tr in enumerate(trs):
         zi = zb[1:, i]
-        if len(parts) >= 2 and bootstrap > 0:
+        if len(parts) >= 2 and bootstrap > 0 and units == "participants":
             means = zi[rng.integers(0, len(zi), (bootstrap, len(zi)))].mean(axis=1)
             q = np.percentile(means, [2.5, 97.5]) - means.mean()
             lo_hi = [float(tr.from_free(zb[0, i] + d)) for d in q]
@@ -971,7 +986,17 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
             columns["model"] = columns["model_energy"]
     curves = pd.DataFrame({"unit": np.repeat(np.array(labels, dtype=object), R),
                            "stride": np.tile(np.asarray(prob.strides), U), **columns})
+    w, obs_a, cw = (np.asarray(a) for a in (prob.weights, prob.observed, prob.channel_weights))
+    extra = {}
+    if units == "leave-one-out":   # each participant's loss at the fit without them
+        extra["held_out"] = {
+            str(_plain(p)): float(_combine(found.curve[j + 1][None], obs_a,
+                                           (w[0] - w[j + 1])[None], cw, np)[0])
+            for j, p in enumerate(parts)}
+    resid = np.where(np.isfinite(found.curve[0]), found.curve[0], 1.0)[None] - obs_a
     info = {"method": METHODS[method], "optimiser": method, "interval": INTERVAL,
+            "units": units, "observations": int(w[0].sum()),
+            "residual_ss": float((cw * (w[0] * resid ** 2).sum(axis=(0, 1))).sum()), **extra,
             "experiment": exp.name, "target": target,
             "energy": None if energy is None else {
                 "column": "energy_percent_change" if onset >= 0 else "energy_rate",

@@ -15,13 +15,15 @@ from typing import NamedTuple
 
 
 class Theory(NamedTuple):
-    """A theory: a one-line description, Config changes, parameter changes and the
-    extra per-stride records its columns need (``Experiment.records``)."""
+    """A theory: a one-line description, Config changes, parameter changes, the
+    extra per-stride records its columns need (``Experiment.records``) and its free
+    parameters (what ``locad fit --theories`` fits for it)."""
 
     description: str
     config: dict = {}
     settings: dict = {}
     records: tuple = ()
+    free: tuple = ("learning_rate",)
 
 
 _TASK_ERROR = {"objective": "task_error", "sensing": "observer"}
@@ -38,7 +40,8 @@ THEORIES = {
     "energy-plus-symmetry": Theory(
         "energy plus a small step-length-asymmetry cost (the release's default: "
         "lambda_energy=0.75, nominal_energy=0.051)",
-        {"objective": "energy_symmetry"}, {"lambda_energy": 0.75, "nominal_energy": 0.051}),
+        {"objective": "energy_symmetry"}, {"lambda_energy": 0.75, "nominal_energy": 0.051},
+        free=("learning_rate", "lambda_energy")),
     "symmetry": Theory(
         "step-length symmetry alone (Fig. 8a: lambda_energy=0, nominal_energy=0)",
         {"objective": "energy_symmetry"}, {"lambda_energy": 0.0, "nominal_energy": 0.0}),
@@ -60,7 +63,8 @@ THEORIES = {
     **{f"proprioceptive-realignment-{pc}": Theory(
         f"learner off, {pc}% proprioceptive recalibration by the eqs. 10-11 observer (Fig. 9)",
         {"sensing": "observer"}, {**_NO_LEARNING, "observer.recalibration": pc / 100},
-        ("proprio_correction", "common_speed")) for pc in (50, 100)},
+        ("proprio_correction", "common_speed"), free=("observer.correction_rate",))
+        for pc in (50, 100)},
 }
 
 

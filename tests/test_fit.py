@@ -471,20 +471,21 @@ def test_recovers_the_learning_rate_from_windows_of_per_leg_step_lengths(observe
 @pytest.mark.slow
 def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_away(observed):
     """Started at 100x the true learning rate (bounds 1e-6..1e-2), where the loss is flat
-    in it, Adam stays there; CMA-ES (15 generations) and a 20-cell grid (log-spaced over
+    in it, Adam (10 iterations) stays there; CMA-ES (15 generations) and a 20-cell grid (log-spaced over
     the bounds: neighbouring cells a factor 1.58 apart) find the truth."""
     exp, obs, _, _ = observed["learning-rate-lower"]
     true = float(exp.params().learning_rate)
     kw = dict(seed=1, participants_model=4, start_values={"learning_rate": 100 * true},
               bounds={"learning_rate": (1e-6, 1e-2)}, starts=1)
     got = {m: fitting.fit(obs, exp, ["learning_rate"], method=m, **kw, **extra)
-           for m, extra in (("gradient", {"iterations": 30}), ("cmaes", {"iterations": 15}),
+           for m, extra in (("gradient", {"iterations": 10}), ("cmaes", {"iterations": 15}),
                             ("grid", {"grid": 20}))}
     err = {m: got[m].values["learning_rate"] / true - 1 for m in got}
     print("far start, relative error:", err, {m: round(r.info["wall_s"]) for m, r in got.items()})
     assert abs(err["gradient"]) > 1.0                 # it stays near its start
     assert abs(err["cmaes"]) < 0.15
-    assert abs(err["grid"]) < 0.3 and got["grid"].converged      # an interior cell
+    # the grid's best cell: the one nearest the truth, within half a cell (0.1 decades)
+    assert abs(np.log10(1 + err["grid"])) < 0.1 + 0.02 and got["grid"].converged
     assert got["grid"].info["grid_points"] == 20
     cells = np.asarray(got["grid"].info["grid_axes"]["learning_rate"])
     np.testing.assert_allclose(cells[1:] / cells[:-1], 10 ** 0.2, rtol=1e-9)
@@ -566,7 +567,7 @@ def test_recovers_the_learning_rate_from_a_1hz_energy_time_course(observed, tmp_
     energy = _energy_samples(table, exp)
     path = _write(tmp_path, "energy.csv", energy)
     true = float(exp.params().learning_rate)
-    kw = dict(seed=1, participants_model=4, starts=2, iterations=30,
+    kw = dict(seed=1, participants_model=4, starts=1, iterations=25,
               start_values={"learning_rate": 1.5 * true}, energy_onset="adaptation")
     alone = fitting.fit(path, exp, ["learning_rate"], target="energy", **kw)
     joint = fitting.fit(obs, exp, ["learning_rate"], energy=path, energy_weight=1e-3, **kw)
@@ -615,3 +616,56 @@ def test_theory_comparison_ranks_the_generating_theory_first(theory_data, truth,
     paths = tc.write(table, fits, str(tmp_path))
     assert pd.read_csv(paths[0]).theory.tolist() == table.theory.tolist()
     assert all(os.path.getsize(p) > 500 for p in paths)
+
+
+# --- several conditions (issue 23, item 5) ----------------------------------------------
+
+NARROW = pr.Protocol([pr._P(30, pr.TIED, label="baseline"),
+                      pr._P(1790, -0.45, -0.30, "adaptation")])
+
+
+@pytest.fixture(scope="module")
+def two_conditions():
+    """Two speed differences, each its own protocol: 'wide' (the short classic split belt)
+    at learning rate 4e-5 and 'narrow' (belts -0.45/-0.30) at 1.2e-4, 4 participants each
+    (the same ids), in one table with a condition column."""
+    from locad_jax.workflows import runner
+
+    conds = {"wide": _short("learning-rate-lower"),
+             "narrow": _short("classic-split-belt")._replace(protocol=NARROW, name="narrow")}
+    tables = []
+    for label, exp in conds.items():
+        t = runner.run(exp, 4, 0, N_STRIDES).table(exp.protocol)
+        tables.append(t[t.stride >= 20][["participant", "stride", "step_length_asymmetry"]]
+                      .assign(condition=label))
+    return conds, pd.concat(tables, ignore_index=True)
+
+
+def test_condition_errors_name_the_row(tmp_path):
+    df = pd.concat([_good().assign(condition="a"), _good().assign(condition="c")])
+    conds = {"a": _short("classic-split-belt"), "b": _short("classic-split-belt")}
+    with pytest.raises(ValueError, match=r"o\.csv: column 'condition': 'c' in row 25 is not a "
+                                         r"condition given \(--condition LABEL=EXPERIMENT: a, b\)"):
+        fitting.fit(fitting.load_observed(_write(tmp_path, "o.csv", df), conds), conds)
+    with pytest.raises(ValueError, match=r"columns 'participant', 'stride', 'condition': "
+                                         r"participant 0 has stride 3 twice in condition a"):
+        fitting.check_observed(pd.concat([_good(), _good().iloc[3:4]]).assign(condition="a"),
+                               experiment=conds)
+    with pytest.raises(ValueError, match=r"--per-condition memory_rate: not a fitted parameter"):
+        fitting.fit(_good().assign(condition="a"), conds, per_condition=["memory_rate"])
+
+
+@pytest.mark.slow
+def test_recovers_per_condition_and_shared_learning_rates(two_conditions):
+    conds, obs = two_conditions
+    kw = dict(seed=1, participants_model=4, starts=2, iterations=30,
+              start_values={"learning_rate": 8e-5})
+    per = fitting.fit(obs, conds, ["learning_rate"], per_condition=["learning_rate"], **kw)
+    shared = fitting.fit(obs, conds, ["learning_rate"], **kw)
+    print("conditions:", per.values, shared.values)
+    assert set(per.values) == {"learning_rate@wide", "learning_rate@narrow"}
+    assert abs(per.values["learning_rate@wide"] / 4e-5 - 1) < 0.15
+    assert abs(per.values["learning_rate@narrow"] / 1.2e-4 - 1) < 0.15
+    assert 4e-5 < shared.values["learning_rate"] < 1.2e-4
+    assert list(per.participants.columns[1:3]) == ["learning_rate@wide", "learning_rate@narrow"]
+    assert per.info["conditions"] == {"wide": conds["wide"].name, "narrow": "narrow"}

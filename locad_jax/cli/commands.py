@@ -339,25 +339,43 @@ def cmd_fit(args):
     unknown = sorted(set(start_values) - set(names))
     if unknown:
         raise ValueError(f"--start {unknown[0]}: not a fitted parameter (--fit {args.fit})")
-    exp = find(args.experiment)
+    if (args.experiment is None) == (not args.condition):
+        raise ValueError("locad fit: give --experiment NAME, or --condition LABEL=EXPERIMENT "
+                         "for each condition (not both)")
+    conds = None
+    if args.condition:
+        conds = {}
+        for item in args.condition:
+            label, sep, name = item.partition("=")
+            if not sep or not label or not name:
+                raise ValueError(f"--condition {item!r}: expected LABEL=EXPERIMENT")
+            if label in conds:
+                raise ValueError(f"--condition {label!r}: given twice")
+            conds[label] = find(name)
+    elif args.per_condition:
+        raise ValueError("--per-condition: needs --condition LABEL=EXPERIMENT (several)")
+    per_condition = [n.strip() for v in (args.per_condition or []) for n in v.split(",")]
+    exp = find(args.experiment) if conds is None else next(iter(conds.values()))
     if args.target == "energy":
         observed = fitting.load_energy(args.observed, exp)
     else:
-        observed = fitting.load_observed(args.observed, exp, args.format, args.id_column,
-                                         args.count_column, args.fast_leg)
+        observed = fitting.load_observed(args.observed, conds or exp, args.format,
+                                         args.id_column, args.count_column, args.fast_leg)
     energy = None if args.energy is None else fitting.load_energy(args.energy, exp)
     if args.theories:
+        if conds:
+            raise ValueError("--theories with --condition: not supported yet (one experiment)")
         return _fit_theories(args, exp, observed, energy)
     out, _ = start(args, f"fit-{exp.name}")
 
     try:
-        res = fitting.fit(observed, exp, names, n_strides=args.strides, seed=args.seed,
+        res = fitting.fit(observed, conds or exp, names, n_strides=args.strides, seed=args.seed,
                           participants_model=args.participants_model, starts=args.starts,
                           iterations=args.iterations, start_values=start_values or None,
                           bounds=bounds or None, progress=not args.quiet,
                           target=args.target, method=args.method, grid=args.grid,
                           energy=energy, energy_onset=args.energy_onset,
-                          energy_weight=args.energy_weight)
+                          energy_weight=args.energy_weight, per_condition=per_condition)
     except KeyboardInterrupt:
         raise Interrupted("during the fit; no files were written") from None
     paths = fitting.write(res, out, {"command": ["locad", *args.argv],

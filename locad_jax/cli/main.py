@@ -155,9 +155,16 @@ def parser() -> argparse.ArgumentParser:
                     "(0-based), or phase and phase_stride (0 its first, -1 its last), or "
                     "time_s (seconds from the protocol's start); other columns are ignored, "
                     "empty values skipped")
-    ft.add_argument("--experiment", required=True, help="the protocol and settings the "
-                    "participants walked: a name or alias (see `locad experiments`) or a "
-                    ".toml file")
+    ft.add_argument("--experiment", help="the protocol and settings the participants "
+                    "walked: a name or alias (see `locad experiments`) or a .toml file "
+                    "(or --condition)")
+    ft.add_argument("--condition", action="append", metavar="LABEL=EXPERIMENT",
+                    help="several conditions fitted jointly (repeatable): rows whose column "
+                    "condition is LABEL walked EXPERIMENT (for example three speed "
+                    "differences, each its own protocol)")
+    ft.add_argument("--per-condition", action="append", metavar="NAME", help="with "
+                    "--condition: fit NAME separately per condition (reported NAME@LABEL); "
+                    "the other parameters are shared across a participant's conditions")
     ft.add_argument("--format", choices=("long", "wide"), default="long",
                     help="long: a row per observed stride; wide: a row per participant with "
                     "columns stride0, stride1, ... (blank-padded), as published datasets")

@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import __version__
 from ..model import constants as C_
+from ..model import schedule as sch_mod
 from ..model.config import Config
 from ..model.walker import energy_rate
 from ..model.params import broadcast, flat_params, replace_params, specs, validate_params
@@ -87,6 +88,8 @@ SLA_CONVENTION = ("eq. 9: (D_fast - D_slow) / (D_fast + D_slow); a leg's step le
 #: negative: counted from its end, -1 its last); or ``time_s``, seconds from the
 #: protocol's start, matched to the stride under way at that time.
 ALIGNMENTS = (("stride",), ("phase", "phase_stride"), ("time_s",))
+#: Column added to observations of several conditions: the condition's index.
+CONDITION_INDEX = "condition_index"
 #: Column added to the observations: each one's row in the file (1-based, header not
 #: counted), for messages.
 ROW = "source_row"
@@ -127,7 +130,8 @@ def load_observed(path, experiment=None, format: str = "long", id_column: str | 
     each row's stride: ``stride`` (0-based stride index, as the simulation's
     table) or, with ``experiment`` given, ``phase`` and ``phase_stride``, or
     ``time_s`` (:data:`ALIGNMENTS`, turned into ``stride`` by
-    :func:`align`); other columns are kept. ``format="wide"``: one row per
+    :func:`align`; ``experiment`` may be ``{label: experiment}`` of several conditions, each
+    row's by its ``condition``); other columns are kept. ``format="wide"``: one row per
     participant as published datasets lay them out (:func:`from_wide`). Rows whose stride or asymmetry is empty (NaN) are
     ignored. Each participant needs at least :data:`MIN_STRIDES` valid
     strides.
@@ -285,6 +289,27 @@ def _plain(x):
     return x.item() if hasattr(x, "item") else x
 
 
+def with_conditions(df, conditions: dict, where: str = "observed"):
+    """``df`` with :data:`CONDITION_INDEX`: the index in ``conditions`` (``{label:
+    experiment}``) of each row's ``condition`` (compared as text); ValueError naming the
+    row of a condition not given."""
+    if CONDITION_INDEX in df.columns:
+        return df
+    labels = list(conditions)
+    if "condition" not in df.columns:
+        raise ValueError(f"{where}: column 'condition' is missing (several conditions were "
+                         f"given: {', '.join(labels)})")
+    text = df["condition"].astype(str)
+    bad = ~text.isin(labels)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{where}: column 'condition': {_plain(df['condition'].iloc[i])!r} in "
+                         f"row {int(df[ROW].iloc[i])} is not a condition given (--condition "
+                         f"LABEL=EXPERIMENT: {', '.join(labels)})")
+    return df.assign(**{CONDITION_INDEX: text.map({k: i for i, k in enumerate(labels)})
+                        .astype(np.int64)})
+
+
 def from_step_lengths(df, where: str = "observed", fast_leg: str | None = None):
     """``df`` with ``step_length_asymmetry`` (and ``step_length_fast``/``_slow``, m) made
     from per-leg step lengths (:data:`STEP_LENGTHS`, :data:`SLA_CONVENTION`); unchanged
@@ -338,6 +363,8 @@ def check_observed(df, where: str = "observed", experiment=None, fast_leg: str |
                else np.arange(1, len(df) + 1))
     if "participant" in df.columns:
         df = from_step_lengths(df, where, fast_leg)
+    if isinstance(experiment, dict):
+        df = with_conditions(df, experiment, where)
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
         raise ValueError(f"{where}: column {missing[0]!r} is missing (required: "
@@ -350,7 +377,11 @@ def check_observed(df, where: str = "observed", experiment=None, fast_leg: str |
         if experiment is None:
             raise ValueError(f"{where}: rows aligned by {ways.split(' or ', 1)[1]} need the "
                              "experiment (--experiment) to find their strides")
-        df = align(df, experiment, where)
+        if isinstance(experiment, dict):   # each condition's rows by its own experiment
+            df = pd.concat([align(df[df[CONDITION_INDEX] == i], e, where)
+                            for i, e in enumerate(experiment.values())]).sort_index()
+        else:
+            df = align(df, experiment, where)
     if df["participant"].isna().any():
         row = int(df[ROW].iloc[np.flatnonzero(df["participant"].isna())[0]])
         raise ValueError(f"{where}: column 'participant' is empty in row {row}")
@@ -375,12 +406,14 @@ def check_observed(df, where: str = "observed", experiment=None, fast_leg: str |
     if not np.isfinite(df["step_length_asymmetry"].to_numpy()).all():
         raise ValueError(f"{where}: column 'step_length_asymmetry' has an infinite value")
     df["stride"] = df["stride"].astype(np.int64)
-    dup = df.duplicated(["participant", "stride"])
+    key = ["participant", "stride"] + (["condition"] if isinstance(experiment, dict) else [])
+    dup = df.duplicated(key)
     if dup.any():
         r = df[dup].iloc[0]
-        raise ValueError(f"{where}: columns 'participant', 'stride': participant "
+        raise ValueError(f"{where}: columns {', '.join(map(repr, key))}: participant "
                          f"{_plain(r['participant'])} has stride {int(r['stride'])} twice "
-                         f"(row {int(r[ROW])})")
+                         + (f"in condition {_plain(r['condition'])} " if len(key) > 2 else "")
+                         + f"(row {int(r[ROW])})")
     if df.empty:
         raise ValueError(f"{where}: column 'step_length_asymmetry': no valid rows")
     counts = df.groupby("participant").size()
@@ -395,12 +428,20 @@ def check_observed(df, where: str = "observed", experiment=None, fast_leg: str |
 # --- Free-space transforms -------------------------------------------------------
 
 class Transform(NamedTuple):
-    """A fitted parameter's map to and from the optimiser's free space."""
+    """A fitted parameter's map to and from the optimiser's free space (``condition``:
+    the index of the condition it applies to, -1: all; ``label``: that condition's)."""
 
     name: str
     kind: str          # "log", "logit" or "identity"
     lo: float | None
     hi: float | None
+    condition: int = -1
+    label: str = ""
+
+    @property
+    def key(self) -> str:
+        """Its name in the results: ``name``, or ``name@label`` for one condition's."""
+        return self.name if self.condition < 0 else f"{self.name}@{self.label}"
 
     def to_free(self, x):
         x = np.asarray(x, float)
@@ -609,6 +650,8 @@ class Problem(NamedTuple):
     leg_length: object    # () the protocol's leg length (m)
     channel_weights: object  # (C,) weight of each channel's mean squared difference
     target: str           # what the step-length channels compare (TARGETS)
+    conditions: int       # N: conditions (blocks of K / N model participants, channels
+                          #   condition-major)
     energy: tuple         # () without an energy channel, else (onset stride or -1,
                           #   calorimetry lag in time units): the last channel's model
 
@@ -621,21 +664,26 @@ def unit_losses(z, prob: Problem):
     import jax
     import jax.numpy as jnp
 
-    U, K = z.shape[0], prob.keys.shape[0]
+    U, K, N = z.shape[0], prob.keys.shape[0], prob.conditions
     tile = lambda a: jnp.reshape(jnp.broadcast_to(a, (U,) + a.shape), (U * a.shape[0],) + a.shape[1:])
     params = jax.tree_util.tree_map(tile, prob.params)
     for i, tr in enumerate(prob.transforms):
         v = jnp.repeat(tr.from_free(z[:, i]), K)
         if prob.scale[i] is not None:
             v = v * jnp.tile(jnp.asarray(prob.scale[i]), U)
+        if tr.condition >= 0:   # one condition's rows (conditions are blocks of K / N)
+            rows = jnp.tile(jnp.arange(K) // (K // N) == tr.condition, U)
+            v = jnp.where(rows, v, flat_params(params)[tr.name])
         params = replace_params(params, **{tr.name: v})
     sched = prob.schedule
     if jnp.ndim(sched.t) == 2:
         sched = jax.tree_util.tree_map(tile, sched)
     res = simulate_population_traced(tile(prob.keys), params, sched, prob.config)
-    recs = {k: jnp.reshape(v, (U, K) + v.shape[1:]) for k, v in res.records.items()}
-    curve = jax.vmap(lambda r: population_curve(r, prob.target, prob.leg_length, prob.energy))(
-        recs)[:, prob.strides]                                          # (U, R, C)
+    recs = {k: jnp.reshape(v, (U, N, K // N) + v.shape[1:]) for k, v in res.records.items()}
+    curve = jax.vmap(jax.vmap(
+        lambda r: population_curve(r, prob.target, prob.leg_length, prob.energy)))(
+        recs)[:, :, prob.strides]                                       # (U, N, R, C / N)
+    curve = jnp.moveaxis(curve, 1, 2).reshape(U, curve.shape[2], -1)   # (U, R, C)
     return _combine(curve, prob.observed, prob.weights, prob.channel_weights, jnp), curve
 
 
@@ -660,7 +708,7 @@ def loss_and_grad(z, prob: Problem):
     return forward_gradients(lambda zz: unit_losses(zz, prob), z)
 
 
-_STATIC = ("config", "transforms", "target", "energy")
+_STATIC = ("config", "transforms", "target", "conditions", "energy")
 
 
 def _split(prob: Problem):
@@ -721,12 +769,17 @@ class FitResult(NamedTuple):
 def problem(observed, experiment, names, n_strides: int, seed: int, participants_model: int,
             start_values=None, bounds=None, target: str = "step_length_asymmetry",
             energy=None, energy_onset: int = -1, energy_weight: float = 1.0,
-            units: str = "participants"):
+            units: str = "participants", per_condition=()):
     """The :class:`Problem` of fitting ``names`` to ``observed`` (checked; None with
     ``target="energy"``) and the energy table ``energy`` (:func:`load_energy`; its channel
     weighted by ``energy_weight``, a percent change from stride ``energy_onset`` or, -1,
     the rate itself). ``units``: the fit units after the group, each participant
-    (``"participants"``) or the group without each participant (``"leave-one-out"``)."""
+    (``"participants"``) or the group without each participant (``"leave-one-out"``).
+
+    ``experiment``: one experiment, or ``{label: experiment}`` of several conditions
+    (``observed``'s ``condition`` column holds the labels; K model participants each, the
+    same keys; ``per_condition``: names fitted per condition, the others shared)."""
+    import jax
     import jax.numpy as jnp
 
     if target not in TARGETS:
@@ -734,6 +787,19 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
     if target == "energy" and energy is None:
         raise ValueError("fit target='energy': give the energy table (--energy, or the "
                          "observations as one)")
+    conds = experiment if isinstance(experiment, dict) else {"": experiment}
+    labels, exps = list(conds), list(conds.values())
+    N = len(exps)
+    if N > 1 and energy is not None:
+        raise ValueError("fit: energy with several conditions is not supported yet")
+    unknown = sorted(set(per_condition) - set(names))
+    if unknown:
+        raise ValueError(f"--per-condition {unknown[0]}: not a fitted parameter")
+    if per_condition and N < 2:
+        raise ValueError("--per-condition: needs several conditions (--condition)")
+    if len({tuple(sorted(e.config.items())) for e in exps}) > 1:
+        raise ValueError("fit conditions: their experiments must select the same components "
+                         f"(configs: {[e.config for e in exps]})")
     columns = ([] if target == "energy" else ["step_length_asymmetry"]
                if target == "step_length_asymmetry" else list(STEP_LENGTHS[0]))
     missing = [c for c in columns if c not in observed.columns]
@@ -741,34 +807,51 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
         raise ValueError(f"fit target={target!r}: the observations have no column "
                          f"{missing[0]!r} (give per-leg step lengths in metres)")
 
-    trs = transforms(names, bounds)
+    trs = []
+    for tr in transforms(names, bounds):
+        trs += ([tr._replace(condition=c, label=str(labels[c])) for c in range(N)]
+                if tr.name in per_condition else [tr])
     keys = participant_keys(seed, participants_model)
-    params, schedule = experiment.population(keys, **(start_values or {}))
-    validate_params(params, participants_model)
-    flat = flat_params(params)
-    scale = []
-    for tr in trs:
-        if tr.name in experiment.varied:
-            raise ValueError(f"fit {tr.name}: experiment {experiment.name!r} draws it per "
-                             "participant (varied); it cannot be fitted")
-        v = np.asarray(flat[tr.name], float)
-        if v.ndim and experiment.learning_rate_spread and tr.name == "learning_rate":
-            base = float(experiment.params(**(start_values or {})).learning_rate)
-            scale.append(v / base)
-        else:
-            scale.append(None)
-    params = broadcast(params, participants_model)
+    parts_p, parts_s, scale_c = [], [], []
+    for e in exps:
+        params, schedule = e.population(keys, **(start_values or {}))
+        validate_params(params, participants_model)
+        flat = flat_params(params)
+        sc = []
+        for tr in trs:
+            if tr.name in e.varied:
+                raise ValueError(f"fit {tr.name}: experiment {e.name!r} draws it per "
+                                 "participant (varied); it cannot be fitted")
+            v = np.asarray(flat[tr.name], float)
+            if v.ndim and e.learning_rate_spread and tr.name == "learning_rate":
+                sc.append(v / float(e.params(**(start_values or {})).learning_rate))
+            else:
+                sc.append(None if N == 1 else np.ones(participants_model))
+        parts_p.append(broadcast(params, participants_model))
+        parts_s.append(schedule)
+        scale_c.append(sc)
+    if N == 1:
+        params, schedule, scale = parts_p[0], parts_s[0], scale_c[0]
+    else:   # conditions as blocks of K rows: batched parameters and padded schedules
+        params = jax.tree_util.tree_map(lambda *a: np.concatenate([np.asarray(x) for x in a]),
+                                        *parts_p)
+        n_knots = max(int(np.shape(s.t)[-1]) for s in parts_s)
+        rows = [_batched(s, n_knots, participants_model) for s in parts_s]
+        schedule = sch_mod.BeltSchedule(t=np.concatenate([r.t for r in rows]),
+                                        v=np.concatenate([r.v for r in rows]))
+        scale = [np.concatenate([sc[i] for sc in scale_c]) for i in range(len(trs))]
+        keys = jnp.concatenate([keys] * N)
     record = ("theta_end", "v_belt", "fallen") + (
         ("step_energy", "step_time", "t_end") if energy is not None else ())
     params, schedule, config, _ = check_run(
-        params, schedule, Config(n_strides=n_strides, record=record, **experiment.config),
-        participants_model)
+        params, schedule, Config(n_strides=n_strides, record=record, **exps[0].config),
+        N * participants_model)
     tables = ([(observed[observed["stride"] < n_strides], columns)] if columns else []) + (
         [(energy[energy["stride"] < n_strides], ["energy"])] if energy is not None else [])
     parts = list(dict.fromkeys(p for t, _ in tables for p in t["participant"]))
     strides = np.unique(np.concatenate([t["stride"].to_numpy() for t, _ in tables]))
     P, R = len(parts), len(strides)
-    C = sum(len(c) for _, c in tables)
+    C = N * sum(len(c) for _, c in tables)
     Y = np.zeros((P, R, C))
     M = np.zeros((P, R, C))
     pi = {p: j for j, p in enumerate(parts)}
@@ -776,10 +859,12 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
     for t, cols in tables:
         ri = np.searchsorted(strides, t["stride"].to_numpy())
         pj = np.array([pi[p] for p in t["participant"]])
+        cj = at + (t[CONDITION_INDEX].to_numpy() * len(cols) if N > 1 else 0)
         vals = t[cols].to_numpy(float)
-        Y[pj, ri, at:at + len(cols)] = np.nan_to_num(vals)
-        M[pj, ri, at:at + len(cols)] = np.isfinite(vals)
-        at += len(cols)
+        for k in range(len(cols)):
+            Y[pj, ri, cj + k] = np.nan_to_num(vals[:, k])
+            M[pj, ri, cj + k] = np.isfinite(vals[:, k])
+        at += N * len(cols)
     if units == "leave-one-out":
         W = np.concatenate([M[None], M[None] * (1.0 - np.eye(P))[:, :, None, None]])
     else:
@@ -787,12 +872,28 @@ def problem(observed, experiment, names, n_strides: int, seed: int, participants
     cw = np.ones(C)
     if energy is not None:
         cw[-1] = energy_weight
-    tau = CALORIMETRY_TAU_S / C_.time_unit(experiment.protocol.leg_length)
+    tau = CALORIMETRY_TAU_S / C_.time_unit(exps[0].protocol.leg_length)
     return Problem(keys, params, schedule, config, tuple(trs),
                    tuple(None if x is None else jnp.asarray(x) for x in scale),
                    jnp.asarray(strides), jnp.asarray(Y), jnp.asarray(W),
-                   jnp.asarray(float(experiment.protocol.leg_length)), jnp.asarray(cw), target,
+                   jnp.asarray(float(exps[0].protocol.leg_length)), jnp.asarray(cw), target, N,
                    (int(energy_onset), float(tau)) if energy is not None else ()), parts
+
+
+def _batched(schedule, n_knots: int, K: int):
+    """A shared or (K, ...) batched belt schedule as K rows of ``n_knots`` knots (flat
+    knots appended far in the future, :func:`locad_jax.model.schedule.pad_schedule`)."""
+    t, v = np.asarray(schedule.t), np.asarray(schedule.v)
+    if t.ndim == 1:
+        s = sch_mod.pad_schedule(schedule, n_knots)
+        t, v = np.asarray(s.t), np.asarray(s.v)
+        return sch_mod.BeltSchedule(t=np.broadcast_to(t, (K,) + t.shape),
+                                    v=np.broadcast_to(v, (K,) + v.shape))
+    extra = n_knots - t.shape[1]
+    t_pad = max(sch_mod.PAD_TIME, float(t[:, -1].max()) + 1.0) + np.arange(extra, dtype=float)
+    return sch_mod.BeltSchedule(
+        t=np.concatenate([t, np.broadcast_to(t_pad, (K, extra))], axis=1),
+        v=np.concatenate([v, np.repeat(v[:, -1:], extra, axis=1)], axis=1))
 
 
 #: Without bounds, the starts of a parameter bounded below span this factor either side
@@ -833,13 +934,16 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         progress: bool = False, target: str = "step_length_asymmetry",
         method: str = "gradient", grid: int = GRID, energy=None,
         energy_onset: str | None = None, energy_weight: float = 1.0,
-        units: str = "participants") -> FitResult:
+        units: str = "participants", per_condition=()) -> FitResult:
     """Fit parameters to observed step length asymmetry (or step lengths), per participant
     and for the group.
 
     Args:
       observed: a DataFrame (checked as :func:`load_observed`) or a file path.
-      experiment: an :class:`~locad_jax.workflows.experiments.Experiment` or its name.
+      experiment: an :class:`~locad_jax.workflows.experiments.Experiment` or its name; or
+        ``{label: experiment}`` of several conditions fitted jointly (``observed``'s
+        ``condition`` column holds the labels; each condition's model curve from its own
+        experiment, the same K keys).
       names: scalar parameters to fit (dotted names of ``locad params``).
       n_strides: strides simulated (default: up to the last observed stride);
         observed strides at or beyond it are ignored.
@@ -878,6 +982,8 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
         ``"leave-one-out"``: the group without each participant (the ``participants``
         table then holds those fits, ``info["held_out"]`` each participant's loss at the
         fit without them; no bootstrap interval).
+      per_condition: names (of ``names``) fitted separately per condition, reported as
+        ``name@label``; the others are shared across a participant's conditions.
 
     Returns:
       :class:`FitResult`.
@@ -885,13 +991,23 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     import pandas as pd
 
     t0 = time.perf_counter()
-    exp = experiment if isinstance(experiment, Experiment) else find(experiment)
+    conds = None
+    if isinstance(experiment, dict):
+        if not experiment:
+            raise ValueError("fit: no conditions given")
+        conds = {str(k): e if isinstance(e, Experiment) else find(e)
+                 for k, e in experiment.items()}
+        exp = next(iter(conds.values()))
+    else:
+        exp = experiment if isinstance(experiment, Experiment) else find(experiment)
     if target == "energy":
         observed, energy = None, observed
     elif not isinstance(observed, pd.DataFrame):
-        observed = load_observed(observed, exp)
+        observed = load_observed(observed, conds or exp)
     elif ROW not in observed.columns:   # not checked yet (load_observed adds ROW)
-        observed = check_observed(observed, experiment=exp)
+        observed = check_observed(observed, experiment=conds or exp)
+    if conds is not None:
+        observed = with_conditions(observed, conds)
     onset = -1
     if energy is not None:
         if not (isinstance(energy, pd.DataFrame) and "energy" in energy.columns):
@@ -911,13 +1027,17 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                         ("iterations", iterations, 1), ("bootstrap", bootstrap, 0)):
         if not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"fit {flag}={v!r}: must be an integer >= {lo}")
+    exps = list(conds.values()) if conds else [exp]
     for t in tables:
-        beyond = t[t["stride"] >= exp.n_strides]
+        limit = (np.array([e.n_strides for e in exps])[t[CONDITION_INDEX].to_numpy()]
+                 if conds else exp.n_strides)
+        beyond = t[t["stride"].to_numpy() >= limit]
         if len(beyond):
             r = beyond.iloc[0]
+            e = exps[int(r[CONDITION_INDEX])] if conds else exp
             raise ValueError(f"observed row {int(r[ROW])}: stride {int(r['stride'])} is beyond "
-                             f"experiment {exp.name!r}, which has {exp.n_strides} strides "
-                             f"(0 to {exp.n_strides - 1})")
+                             f"experiment {e.name!r}, which has {e.n_strides} strides "
+                             f"(0 to {e.n_strides - 1})")
     last = max(int(t["stride"].max()) for t in tables)
     n_strides = last + 1 if n_strides is None else int(n_strides)
     if n_strides < 1:
@@ -933,15 +1053,15 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                              f"{_plain(few.index[few < MIN_STRIDES][0])} keeps {int(few.min())} "
                              f"observed strides below it, needs {MIN_STRIDES}")
     kept = kept_tables[0]
-    prob, parts = problem(None if observed is None else kept, exp, names, n_strides, seed,
-                          participants_model, start_values, bounds, target,
+    prob, parts = problem(None if observed is None else kept, conds or exp, names, n_strides,
+                          seed, participants_model, start_values, bounds, target,
                           None if energy is None else kept_tables[-1], onset, energy_weight,
-                          units)
+                          units, tuple(per_condition))
     if units == "leave-one-out" and len(parts) < 2:
         raise ValueError("fit units='leave-one-out': needs at least 2 participants")
     trs = prob.transforms
-    base = exp.params(**(start_values or {}))
-    z0 = np.array([tr.to_free(float(flat_params(base)[tr.name])) for tr in trs])
+    base = [flat_params(e.params(**(start_values or {}))) for e in exps]
+    z0 = np.array([tr.to_free(float(base[max(tr.condition, 0)][tr.name])) for tr in trs])
     if not np.all(np.isfinite(z0)):
         bad = trs[int(np.flatnonzero(~np.isfinite(z0))[0])]
         raise ValueError(f"fit {bad.name}: its starting value is on or outside its range's "
@@ -967,9 +1087,9 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
             lo_hi = [float(tr.from_free(zb[0, i] + d)) for d in q]
         else:
             lo_hi = [math.nan, math.nan]
-        ci[tr.name] = tuple(lo_hi)
+        ci[tr.key] = tuple(lo_hi)
     table = pd.DataFrame({"participant": parts,
-                          **{tr.name: values[1:, i] for i, tr in enumerate(trs)},
+                          **{tr.key: values[1:, i] for i, tr in enumerate(trs)},
                           "loss": loss_u[1:], "converged": converged[1:]})
     labels = ["group"] + list(parts)
     R = len(prob.strides)
@@ -997,7 +1117,10 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
     info = {"method": METHODS[method], "optimiser": method, "interval": INTERVAL,
             "units": units, "observations": int(w[0].sum()),
             "residual_ss": float((cw * (w[0] * resid ** 2).sum(axis=(0, 1))).sum()), **extra,
-            "experiment": exp.name, "target": target,
+            "experiment": exp.name if conds is None else
+            ", ".join(f"{k}={e.name}" for k, e in conds.items()), "target": target,
+            "conditions": None if conds is None else {k: e.name for k, e in conds.items()},
+            "per_condition": list(per_condition),
             "energy": None if energy is None else {
                 "column": "energy_percent_change" if onset >= 0 else "energy_rate",
                 "onset_phase": energy_onset, "onset_stride": onset, "weight": energy_weight,
@@ -1006,20 +1129,22 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
                 "rows": int(len(kept_tables[-1]))},
             "step_length_asymmetry": SLA_CONVENTION,
             "leg_length_m": float(exp.protocol.leg_length),
-            "experiment_spec": exp.to_dict(),
+            "experiment_spec": exp.to_dict() if conds is None else
+            {k: e.to_dict() for k, e in conds.items()},
             "strides": n_strides, "seed": seed, "participants_model": participants_model,
             "starts": starts, "iterations": iterations, "step": step, "tol": tol,
             "bootstrap": bootstrap, "observed_participants": len(parts),
             "observed_rows": int(len(kept)),
-            "transforms": {tr.name: tr.kind for tr in trs},
-            "start_values": {tr.name: float(tr.from_free(z0[i])) for i, tr in enumerate(trs)},
-            "group_start_points": {tr.name: [float(tr.from_free(v)) for v in pts[:starts, i]]
+            "transforms": {tr.key: tr.kind for tr in trs},
+            "start_values": {tr.key: float(tr.from_free(z0[i])) for i, tr in enumerate(trs)},
+            "group_start_points": {tr.key: [float(tr.from_free(v)) for v in pts[:starts, i]]
                                    for i, tr in enumerate(trs)},
             "participant_starts": participant_starts, **found.info,
-            "bounds": {tr.name: [tr.lo, tr.hi] for tr in trs},
+            "bounds": {tr.key: [tr.lo, tr.hi] for tr in trs},
             "warnings": fit_warnings(bool(converged[0]), converged[1:], parts, method),
             "wall_s": time.perf_counter() - t0}
-    return FitResult(names, {tr.name: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
+    return FitResult(tuple(tr.key for tr in trs),
+                     {tr.key: float(values[0, i]) for i, tr in enumerate(trs)}, ci,
                      table, float(loss_u[0]), bool(converged[0]), found.iterations, curves,
                      kept, info)
 
@@ -1201,7 +1326,7 @@ def _grid(prob, trs, z0, cells: int, progress):
     return Found(z[pick], losses[pick, np.arange(len(pick))], curves[pick],
                  interior & np.isfinite(losses[pick, np.arange(len(pick))]), 1,
                  {"grid_cells": cells, "grid_points": int(len(z)),
-                  "grid_axes": {tr.name: [float(tr.from_free(v)) for v in axes[i]]
+                  "grid_axes": {tr.key: [float(tr.from_free(v)) for v in axes[i]]
                                 for i, tr in enumerate(trs)}})
 
 

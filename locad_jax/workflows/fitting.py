@@ -462,16 +462,27 @@ class Transform(NamedTuple):
         return z
 
 
+#: :func:`stride_times` of the experiments seen last, by their :meth:`Experiment.to_dict`.
+_TIMES: dict = {}
+
+
 def stride_times(experiment):
     """``(t_start, t_end, phase)`` (s, s, labels) of the experiment's strides, from one
     participant at the experiment's own parameters (seed 0): the stride timing that
-    phase- and time-aligned observations are matched to."""
+    phase- and time-aligned observations are matched to. Simulated once per experiment
+    (the observations, the energy table and the energy's onset all read it)."""
+    import json
+
     from . import runner
 
-    df = runner.run(experiment, 1, 0).table(experiment.protocol)
-    period = df["stride_period"].to_numpy()
-    t = df["time_s"].to_numpy()
-    return t, t + period, df["phase"].to_numpy()
+    key = json.dumps(experiment.to_dict(), sort_keys=True, default=str)
+    if key not in _TIMES:
+        df = runner.run(experiment, 1, 0).table(experiment.protocol)
+        t = df["time_s"].to_numpy()
+        while len(_TIMES) >= 8:
+            _TIMES.pop(next(iter(_TIMES)))
+        _TIMES[key] = (t, t + df["stride_period"].to_numpy(), df["phase"].to_numpy())
+    return _TIMES[key]
 
 
 def _integers(df, col, where, lo=None):
@@ -687,14 +698,19 @@ def unit_losses(z, prob: Problem):
     return _combine(curve, prob.observed, prob.weights, prob.channel_weights, jnp), curve
 
 
-def _combine(curve, observed, weights, channel_weights, xp):
-    """Per unit: the channels' weighted mean squared differences (``curve`` (U, R, C)
-    against ``observed`` (P, R, C), ``weights`` (U, P, R, C)), summed with
-    ``channel_weights`` (C,); a channel a unit does not observe adds 0."""
+def _channel_sums(curve, observed, weights, xp):
+    """``(ss, n)`` (U, C): per unit and channel, the weighted sum of squared differences of
+    ``curve`` (U, R, C) from ``observed`` (P, R, C) under ``weights`` (U, P, R, C), and the
+    weights' sum."""
     curve = xp.where(xp.isfinite(curve), curve, 1.0)                    # all fell: a large miss
     resid = curve[:, None] - observed[None]                             # (U, P, R, C)
-    num = (weights * resid ** 2).sum(axis=(1, 2))                       # (U, C)
-    den = weights.sum(axis=(1, 2))
+    return (weights * resid ** 2).sum(axis=(1, 2)), weights.sum(axis=(1, 2))
+
+
+def _combine(curve, observed, weights, channel_weights, xp):
+    """Per unit: the channels' weighted mean squared differences (:func:`_channel_sums`),
+    summed with ``channel_weights`` (C,); a channel a unit does not observe adds 0."""
+    num, den = _channel_sums(curve, observed, weights, xp)
     return (channel_weights[None, :] * num / xp.where(den > 0, den, 1.0)).sum(axis=-1)
 
 
@@ -1113,10 +1129,10 @@ def fit(observed, experiment, names=("learning_rate",), n_strides: int | None = 
             str(_plain(p)): float(_combine(found.curve[j + 1][None], obs_a,
                                            (w[0] - w[j + 1])[None], cw, np)[0])
             for j, p in enumerate(parts)}
-    resid = np.where(np.isfinite(found.curve[0]), found.curve[0], 1.0)[None] - obs_a
+    ss, _ = _channel_sums(found.curve[:1], obs_a, w[:1], np)
     info = {"method": METHODS[method], "optimiser": method, "interval": INTERVAL,
             "units": units, "observations": int(w[0].sum()),
-            "residual_ss": float((cw * (w[0] * resid ** 2).sum(axis=(0, 1))).sum()), **extra,
+            "residual_ss": float((cw * ss[0]).sum()), **extra,
             "experiment": exp.name if conds is None else
             ", ".join(f"{k}={e.name}" for k, e in conds.items()), "target": target,
             "conditions": None if conds is None else {k: e.name for k, e in conds.items()},

@@ -130,26 +130,31 @@ def phase_input(e):
     return jnp.sin(a) * (1.0 + jnp.cos(a)) / (4.0 * jnp.pi)
 
 
+def _sensed(dev: PeriodicExoskeleton, t):
+    """``(t_next - t, on)``: the time from ``t`` to the next impulse (0 where not on), and
+    whether it is sensed: impulses on and one felt already (``t`` at or after the first)."""
+    f = train(dev)
+    t_next, _ = f.next_impulse(t)
+    on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)
+    return jnp.where(on, t_next - t, 0.0), on
+
+
 def feedback(dev: PeriodicExoskeleton, state, t, step_odd: bool, lead=None):
     """Additive (theta_end, P) change of a step starting at mid-stance time ``t``: (2,)
     (``lead``: the nominal lead tau_n, default ``dev.nominal_lead``)."""
     gain = jnp.asarray(dev.phase_gain)
     if not step_odd:
         return jnp.zeros_like(gain)
-    f = train(dev)
-    t_next, _ = f.next_impulse(t)
-    e = (t_next - t - (dev.nominal_lead if lead is None else lead)) / dev.period
-    on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)   # felt one already
+    ahead, on = _sensed(dev, t)
+    e = (ahead - (dev.nominal_lead if lead is None else lead)) / dev.period
     return gain * jnp.where(on, phase_input(jnp.where(on, e, 0.0)), 0.0)
 
 
 def phase(dev: PeriodicExoskeleton, t):
     """``((t_next - t) / T) mod 1``: the next impulse's phase seen from time ``t``, 0 before
     the first impulse (or without impulses)."""
-    f = train(dev)
-    t_next, _ = f.next_impulse(t)
-    on = jnp.isfinite(t_next) & (dev.magnitude != 0) & (t >= f.first)
-    return jnp.where(on, jnp.mod((jnp.where(on, t_next, t) - t) / dev.period, 1.0), 0.0)
+    ahead, on = _sensed(dev, t)
+    return jnp.where(on, jnp.mod(ahead / dev.period, 1.0), 0.0)
 
 
 def impulse_phase(dev: PeriodicExoskeleton, t_hs, stride_time):

@@ -377,6 +377,7 @@ def test_per_leg_step_lengths_make_the_asymmetry(tmp_path):
     df = _lengths()
     want = (df.step_length_fast - df.step_length_slow) / (df.step_length_fast + df.step_length_slow)
     got = fitting.load_observed(_write(tmp_path, "fs.csv", df))
+    # the same three IEEE operations on the same numbers: equal to a few ulp
     np.testing.assert_allclose(got.step_length_asymmetry, want, rtol=1e-15)
     lr = df.rename(columns={"step_length_fast": "step_length_right",
                             "step_length_slow": "step_length_left"})
@@ -429,9 +430,12 @@ def test_model_step_lengths_are_the_tables_in_metres(observed):
     belt2 = np.abs(table.v_belt2) > np.abs(table.v_belt1)
     fast = np.where(belt2, table.step_length_odd, table.step_length_even) * L
     slow = np.where(belt2, table.step_length_even, table.step_length_odd) * L
+    # one product by L of the same D (the table's from the same records): a few ulp
     np.testing.assert_allclose(got[:, 0], fast, rtol=1e-15)
     np.testing.assert_allclose(got[:, 1], slow, rtol=1e-15)
     sla = (got[:, 0] - got[:, 1]) / (got[:, 0] + got[:, 1])
+    # (f - s)/(f + s) of lengths times L against the table's of unscaled lengths: the
+    # cancellation in f - s (|asymmetry| >~ 1e-4) amplifies the ulp of f, s ~1e4-fold
     np.testing.assert_allclose(sla, table.step_length_asymmetry, rtol=1e-12, atol=1e-15)
 
 
@@ -553,9 +557,12 @@ def test_model_energy_is_the_tables_calorimetry(observed):
     exp, _, res, table = observed["classic-split-belt"]
     tau = fitting.CALORIMETRY_TAU_S / fitting.C_.time_unit(exp.protocol.leg_length)
     got = np.asarray(fitting.model_energy(res.records, -1, tau)).reshape(-1)
+    # the same lag recursion (vmapped against per participant): rounding of ~1e3 steps of
+    # a contraction, ~1e3 eps at most
     np.testing.assert_allclose(got, table.metabolic_rate_calorimetry, rtol=1e-13)
     pct = np.asarray(fitting.model_energy(res.records, 40, tau))
     lag = got.reshape(pct.shape)
+    # 100 (x / x0 - 1) of the same lagged rates: its cancellation near x0 needs an atol
     np.testing.assert_allclose(pct, 100 * (lag / lag[:, 40:41] - 1), rtol=1e-12, atol=1e-12)
 
 

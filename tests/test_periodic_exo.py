@@ -224,6 +224,8 @@ def test_learner_state_holds_the_phase_and_its_controls_the_lead_tried():
     dev = replace_params(Params(), **_LEARNED_SET, **{"exo_periodic.lead_unit": 10.0}).exo_periodic
     # rows hold strides 30..59 at i % 30
     want = np.asarray(periodic.phase(dev, jnp.asarray(t[30:])))
+    # the same phase of the same times (t ~ 200, period 3.53): rounding of t_next - t, a
+    # few eps x 200 / 3.53
     np.testing.assert_allclose(rows[np.arange(30, 60) % 30, 4], want, atol=1e-12)
     assert want.min() >= 0 and want.max() < 1 and not np.all(want == 0)
     assert float(periodic.phase(dev, jnp.asarray(1.0))) == 0.0   # before the first impulse

@@ -10,6 +10,7 @@ nav:
   - Experiments and sweeps: EXPERIMENTS.md
   - Command line: CLI.md
   - Differentiable analysis: DIFFERENTIABLE.md
+  - Fitting to lab data: FITTING.md
   - Report and claims atlas: REPORT.md
   - Performance: PERFORMANCE.md
   - Scaling: SCALING.md
@@ -23,6 +24,7 @@ nav:
       - Explicit feedback: beyond/explicit-feedback.md
       - Gradient quality: beyond/gradient-quality.md
       - Claims atlas: beyond/claims-atlas.md
+      - Safety (fall risk): beyond/safety.md
   - API reference: api.md
 plugins:
   - search

@@ -115,9 +115,11 @@ _PUBLIC = {
     "true_gradient": "population.gait",
     # measures of records (JAX; analysis apart from simulation)
     "measures": "workflows.measures",
+    # fitting to what labs record (docs/FITTING.md)
+    "fitting": "workflows.fitting",
 }
 _MODULES = {"constants", "noise", "relax", "params", "schedule", "components", "devices",
-            "forces", "registry", "gait", "measures"}
+            "forces", "registry", "gait", "measures", "fitting"}
 
 __all__ = sorted(_PUBLIC)
 

@@ -6,7 +6,9 @@ Recovery: observed curves are simulated at known parameters with one noise seed
 fitted with another seed (K=4 model participants, common random numbers),
 starting away from the truth. The protocol is the classic split belt's with the
 baseline shortened to 30 s, so that the split comes at stride 36 (the classic
-protocol's comes at stride ~555) and 400 strides show the adaptation.
+protocol's comes at stride ~555) and 400 strides show the adaptation. Recovery from
+each lab format (windows of per-leg lengths, wide tables, energy, several conditions) is
+docs/FITTING.md's worked example (tests/test_fitting_docs.py).
 """
 
 import json
@@ -18,9 +20,11 @@ import pandas as pd
 import pytest
 
 from locad_jax import cli
+from locad_jax.model import constants
 from locad_jax.workflows import experiments
 from locad_jax.workflows import fitting
 from locad_jax.workflows import protocols as pr
+from locad_jax.workflows.measures import CALORIMETRY_TAU_S
 
 N_STRIDES = 400
 SHORT = pr.Protocol([pr._P(30, pr.TIED, label="baseline"),
@@ -439,37 +443,6 @@ def test_model_step_lengths_are_the_tables_in_metres(observed):
     np.testing.assert_allclose(sla, table.step_length_asymmetry, rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.slow
-def test_recovers_the_learning_rate_from_windows_of_per_leg_step_lengths(observed, tmp_path):
-    """Labs' windows (the last 10 baseline strides, the first 50 and the last 30 of
-    adaptation, phase-aligned) of left/right step lengths in metres (the right leg on the
-    fast belt), fitted as step lengths: the learning rate within 15%."""
-    exp, _, _, table = observed["learning-rate-lower"]
-    L = exp.protocol.leg_length
-    t = table[table.stride >= 20].copy()
-    by = t.groupby(["participant", "phase"])
-    t["phase_stride"] = by.cumcount()
-    t["from_end"] = t.phase_stride - by.stride.transform("size")
-    keep = (((t.phase == "baseline") & (t.from_end >= -10))
-            | ((t.phase == "adaptation") & ((t.phase_stride < 50) | (t.from_end >= -30))))
-    t = t[keep]
-    obs = pd.DataFrame({"participant": t.participant, "phase": t.phase,
-                        "phase_stride": np.where(t.from_end >= -30, t.from_end, t.phase_stride),
-                        "step_length_right": t.step_length_even * L,
-                        "step_length_left": t.step_length_odd * L})
-    path = _write(tmp_path, "windows.csv", obs)
-    loaded = fitting.load_observed(path, exp, fast_leg="right")
-    np.testing.assert_array_equal(np.sort(loaded.stride.unique()), np.sort(t.stride.unique()))
-    true = float(exp.params().learning_rate)
-    res = fitting.fit(loaded, exp, ["learning_rate"], seed=1, participants_model=4, starts=2,
-                      iterations=30, start_values={"learning_rate": 1.5 * true},
-                      target="step_lengths")
-    print(f"per-leg lengths, windows: true {true:.4g}, fitted {res.values['learning_rate']:.4g}")
-    assert abs(res.values["learning_rate"] / true - 1) < 0.15
-    assert {"model_step_length_fast", "model_step_length_slow"} <= set(res.curves.columns)
-    assert res.info["target"] == "step_lengths"
-
-
 # --- fits that survive a rough objective (issue 23, item 7) ----------------------------
 
 @pytest.mark.slow
@@ -497,21 +470,6 @@ def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_
 
 
 # --- metabolic energy time courses (issue 23, item 4) ----------------------------------
-
-def _energy_samples(table, exp, onset_phase="adaptation"):
-    """1 Hz samples of the table's calorimetry as percent change from the phase's first
-    stride, per participant: time_s, energy_percent_change."""
-    rows = []
-    for p, t in table.groupby("participant"):
-        t0 = t.time_s.to_numpy()
-        e = t.metabolic_rate_calorimetry.to_numpy()
-        ref = e[np.flatnonzero(t.phase.to_numpy() == onset_phase)[0]]
-        for ts in np.arange(np.ceil(t0[20]), t0[-1]):
-            k = np.searchsorted(t0, ts, side="right") - 1
-            rows.append({"participant": p, "time_s": ts,
-                         "energy_percent_change": 100 * (e[k] / ref - 1)})
-    return pd.DataFrame(rows)
-
 
 def test_energy_samples_in_one_stride_are_averaged(speed_changes, tmp_path):
     exp, times, _ = speed_changes
@@ -555,7 +513,7 @@ def test_energy_percent_change_needs_its_onset_phase():
 @pytest.mark.slow
 def test_model_energy_is_the_tables_calorimetry(observed):
     exp, _, res, table = observed["classic-split-belt"]
-    tau = fitting.CALORIMETRY_TAU_S / fitting.C_.time_unit(exp.protocol.leg_length)
+    tau = CALORIMETRY_TAU_S / constants.time_unit(exp.protocol.leg_length)
     got = np.asarray(fitting.model_energy(res.records, -1, tau)).reshape(-1)
     # the same lag recursion (vmapped against per participant): rounding of ~1e3 steps of
     # a contraction, ~1e3 eps at most
@@ -564,25 +522,6 @@ def test_model_energy_is_the_tables_calorimetry(observed):
     lag = got.reshape(pct.shape)
     # 100 (x / x0 - 1) of the same lagged rates: its cancellation near x0 needs an atol
     np.testing.assert_allclose(pct, 100 * (lag / lag[:, 40:41] - 1), rtol=1e-12, atol=1e-12)
-
-
-@pytest.mark.slow
-def test_recovers_the_learning_rate_from_a_1hz_energy_time_course(observed, tmp_path):
-    """The calorimetry's percent change from the split, sampled at 1 Hz (time_s), fitted
-    alone (target energy): the learning rate within 20%; jointly with the asymmetry."""
-    exp, obs, _, table = observed["learning-rate-lower"]
-    energy = _energy_samples(table, exp)
-    path = _write(tmp_path, "energy.csv", energy)
-    true = float(exp.params().learning_rate)
-    kw = dict(seed=1, participants_model=4, starts=1, iterations=25,
-              start_values={"learning_rate": 1.5 * true}, energy_onset="adaptation")
-    alone = fitting.fit(path, exp, ["learning_rate"], target="energy", **kw)
-    joint = fitting.fit(obs, exp, ["learning_rate"], energy=path, energy_weight=1e-3, **kw)
-    err = {k: r.values["learning_rate"] / true - 1 for k, r in (("alone", alone), ("joint", joint))}
-    print("energy recovery, relative error:", err)
-    assert abs(err["alone"]) < 0.2 and abs(err["joint"]) < 0.15
-    assert alone.info["energy"]["column"] == "energy_percent_change"
-    assert "model_energy" in joint.curves and joint.info["energy"]["weight"] == 1e-3
 
 
 # --- which theory explains the data (issue 23, item 8) ---------------------------------
@@ -627,27 +566,6 @@ def test_theory_comparison_ranks_the_generating_theory_first(theory_data, truth,
 
 # --- several conditions (issue 23, item 5) ----------------------------------------------
 
-NARROW = pr.Protocol([pr._P(30, pr.TIED, label="baseline"),
-                      pr._P(1790, -0.45, -0.30, "adaptation")])
-
-
-@pytest.fixture(scope="module")
-def two_conditions():
-    """Two speed differences, each its own protocol: 'wide' (the short classic split belt)
-    at learning rate 4e-5 and 'narrow' (belts -0.45/-0.30) at 1.2e-4, 4 participants each
-    (the same ids), in one table with a condition column."""
-    from locad_jax.workflows import runner
-
-    conds = {"wide": _short("learning-rate-lower"),
-             "narrow": _short("classic-split-belt")._replace(protocol=NARROW, name="narrow")}
-    tables = []
-    for label, exp in conds.items():
-        t = runner.run(exp, 4, 0, N_STRIDES).table(exp.protocol)
-        tables.append(t[t.stride >= 20][["participant", "stride", "step_length_asymmetry"]]
-                      .assign(condition=label))
-    return conds, pd.concat(tables, ignore_index=True)
-
-
 def test_condition_errors_name_the_row(tmp_path):
     df = pd.concat([_good().assign(condition="a"), _good().assign(condition="c")])
     conds = {"a": _short("classic-split-belt"), "b": _short("classic-split-belt")}
@@ -660,19 +578,3 @@ def test_condition_errors_name_the_row(tmp_path):
                                experiment=conds)
     with pytest.raises(ValueError, match=r"--per-condition memory_rate: not a fitted parameter"):
         fitting.fit(_good().assign(condition="a"), conds, per_condition=["memory_rate"])
-
-
-@pytest.mark.slow
-def test_recovers_per_condition_and_shared_learning_rates(two_conditions):
-    conds, obs = two_conditions
-    kw = dict(seed=1, participants_model=4, starts=2, iterations=30,
-              start_values={"learning_rate": 8e-5})
-    per = fitting.fit(obs, conds, ["learning_rate"], per_condition=["learning_rate"], **kw)
-    shared = fitting.fit(obs, conds, ["learning_rate"], **kw)
-    print("conditions:", per.values, shared.values)
-    assert set(per.values) == {"learning_rate@wide", "learning_rate@narrow"}
-    assert abs(per.values["learning_rate@wide"] / 4e-5 - 1) < 0.15
-    assert abs(per.values["learning_rate@narrow"] / 1.2e-4 - 1) < 0.15
-    assert 4e-5 < shared.values["learning_rate"] < 1.2e-4
-    assert list(per.participants.columns[1:3]) == ["learning_rate@wide", "learning_rate@narrow"]
-    assert per.info["conditions"] == {"wide": conds["wide"].name, "narrow": "narrow"}

@@ -240,6 +240,25 @@ def _sweep_options(args, cache):
         yield {"client": client, "compile_cache_dir": cache}
 
 
+def _summary_sweep(df, spec, name, out):
+    """A summary sweep's cells (``cells.csv``) and heat maps of the fall probability over
+    its last two numeric axes (a figure per value of the others, a panel per experiment)."""
+    from ..analysis import cells as cl
+    from ..workflows import writing
+
+    axes = list(dict.fromkeys(k for p in spec["points"] for k in p))   # the spec's order
+    table = cl.cells(df, axes)
+    writing.write_csv(table, os.path.join(out, "cells.csv"))
+    numeric = [a for a in axes if a != "experiment" and table[a].nunique() > 1]
+    figs = (cl.heatmaps(table, out, numeric[-2], numeric[-1],
+                        panels="experiment" if "experiment" in axes else None)
+            if len(numeric) >= 2 else [])
+    print(f"sweep {name}: {len(spec['points'])} cells x {spec['participants']} trials, "
+          f"falls: {int(df.fallen.sum())} of {len(df)}")
+    print(f"wrote {out}/" + ", ".join(["strides/ (Parquet: a row per trial)", "manifest.json",
+                                       "cells.csv"] + [os.path.basename(f) for f in figs]))
+
+
 def cmd_sweep(args):
     positive(chunk_rows=args.chunk_rows, participants=args.participants, strides=args.strides)
     check_seed(args.seed)
@@ -280,6 +299,8 @@ def cmd_sweep(args):
         raise Interrupted(f"{done} of {total} chunks done in {out}; resume with: "
                           f"{shlex.join(cmd)}") from None
     df = sweep.load(out)
+    if spec.get("output") == "summary":
+        return _summary_sweep(df, spec, name, out)
     protocol = sweep.spec_experiment(spec, os.path.dirname(os.path.abspath(args.spec))).protocol
     figs = sensitivity.figures(df, out, title=f"sweep {name} ({spec['experiment']})",
                                protocol=protocol)
@@ -300,6 +321,7 @@ def _fit_theories(args, exp, observed, energy):
         table, fits = theory_comparison.compare(
             observed, exp, names, n_strides=args.strides, seed=args.seed,
             participants_model=args.participants_model, starts=args.starts,
+            participant_starts=args.participant_starts,
             iterations=args.iterations, progress=not args.quiet, target=args.target,
             method=args.method, grid=args.grid, energy=energy, energy_onset=args.energy_onset,
             energy_weight=args.energy_weight)
@@ -320,7 +342,8 @@ def _fit_theories(args, exp, observed, energy):
 
 def cmd_fit(args):
     positive(strides=args.strides, participants_model=args.participants_model,
-             starts=args.starts, iterations=args.iterations, grid=args.grid)
+             starts=args.starts, participant_starts=args.participant_starts,
+             iterations=args.iterations, grid=args.grid)
     from ..workflows import fitting
     from ..workflows.experiments import find
 
@@ -371,6 +394,7 @@ def cmd_fit(args):
     try:
         res = fitting.fit(observed, conds or exp, names, n_strides=args.strides, seed=args.seed,
                           participants_model=args.participants_model, starts=args.starts,
+                          participant_starts=args.participant_starts,
                           iterations=args.iterations, start_values=start_values or None,
                           bounds=bounds or None, progress=not args.quiet,
                           target=args.target, method=args.method, grid=args.grid,

@@ -204,6 +204,9 @@ def parser() -> argparse.ArgumentParser:
     ft.add_argument("--starts", type=int, default=3, help="starting points of the group fit: "
                     "the experiment's value (or --start) and points spanning the parameter's "
                     "range (or --bounds; else a factor 10 either side)")
+    ft.add_argument("--participant-starts", type=int, default=1, metavar="N",
+                    help="starting points of each participant's fit (gradient): the first N "
+                    "of the group's; the lowest loss kept")
     ft.add_argument("--start", action="append", metavar="NAME=VALUE", help="start the fit of "
                     "NAME at VALUE instead of the experiment's value (repeatable)")
     ft.add_argument("--bounds", action="append", metavar="NAME=LO:HI", help="fit NAME inside "

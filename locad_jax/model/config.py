@@ -100,6 +100,7 @@ class Config:
     record_every: int = 1
     relax: float = 0.0
     half_step_jacobian: bool = False
+    fall_com_height: float | None = None
 
     def __post_init__(self):
         def bad(field, why):
@@ -158,6 +159,10 @@ class Config:
             bad("half_step_jacobian", "must be True or False")
         if not isinstance(self.record_every, int) or not 1 <= self.record_every <= self.n_strides:
             bad("record_every", f"must be an integer in [1, n_strides={self.n_strides}]")
+        h = self.fall_com_height
+        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float))
+                              or not 0.0 <= h < 1.0):
+            bad("fall_com_height", "must be None (off) or a height in [0, 1) leg lengths")
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)

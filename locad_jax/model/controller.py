@@ -22,29 +22,31 @@ class Controls(NamedTuple):
     push_off: jnp.ndarray    # push-off impulse P (non-dimensional)
 
 
-def errors(obs: Observation, nominals):
+def errors(obs: Observation, nominals, vfoot_nominal=C.VFOOT_NOMINAL):
     """Sensed mid-stance errors (d_omega, d_y, d_S, d_vfoot): shape (4,).
 
     Args:
       obs: the observation at mid-stance.
       nominals: (5,) (theta_end_n, omega_n, P_n, y_n, S_n).
+      vfoot_nominal: () the nominal stance-belt speed (``Params.vfoot_nominal``).
     """
     theta, y, S = obs.state[0], obs.state[2], obs.state[3]
     d_omega = obs.omega - nominals[1]
     d_y = jnp.sin(theta) + y - nominals[3]
     d_S = S - nominals[4]
-    d_lab = obs.v_lab - (nominals[1] + C.VFOOT_NOMINAL)
+    d_lab = obs.v_lab - (nominals[1] + vfoot_nominal)
     return jnp.stack([d_omega, d_y, d_S, d_lab - d_omega])
 
 
-def controls(obs: Observation, nominals, gains, extra=None) -> Controls:
+def controls(obs: Observation, nominals, gains, extra=None,
+             vfoot_nominal=C.VFOOT_NOMINAL) -> Controls:
     """Feedback law with (2, 4) ``gains`` (rows theta_end, P).
 
     ``extra``: optional (2,) feedback on further input states (a device's,
     e.g. the periodic exoskeleton's impulse phase), added to (theta_end, P)
     before the cap; None (the release) adds nothing.
     """
-    d = errors(obs, nominals)
+    d = errors(obs, nominals, vfoot_nominal)
     theta_e = nominals[0] + jnp.dot(gains[0], d)
     P = nominals[2] + jnp.dot(gains[1], d)
     if extra is not None:

@@ -42,6 +42,7 @@ class Release(NamedTuple):
     gains: Annotated[np.ndarray, Spec("feedback gains: rows (theta_end, P), columns (d_omega, d_y, d_S, d_vfoot)", "", shape=(2, 4))] = C.GAINS
     cosine_power: Annotated[float, Spec("power of the memory's truncated cosine tuning", "", lo=0.0)] = 10.0
     prediction_error_threshold: Annotated[float, Spec("|residual| of the cost model above which the gradient is zeroed (Config.prediction_error_gate)", "cost units", lo=0.0, finite=False)] = math.inf
+    vfoot_nominal: Annotated[float, Spec("nominal stance-belt (foot) speed of the velocity feedback d_vfoot (the release hard-codes -0.35; the follow-up's engine -0.5)", "sqrt(g L)")] = C.VFOOT_NOMINAL
 
 
 class Params:

@@ -82,6 +82,7 @@ FALL_CAUSES = {
        "before the next event, so it could not vault over the stance leg",
     3: "the state became non-finite",
     4: "the cost became non-finite",
+    5: "its centre of mass fell below Config.fall_com_height in a stance phase",
 }
 
 
@@ -152,7 +153,8 @@ def _walk(call: _Hooks, s, p_cmd, t, params, z_velocity, schedule, config):
         obs = call(sensing, "observe", Observe(s, v_stance, z_velocity[k], odd, config))
         extra = [call(d, "feedback", Feedback(t, odd, config))
                  for d in devices if d.has("feedback")]
-        u = controller.controls(obs, noms[k], gains, sum(extra[1:], extra[0]) if extra else None)
+        u = controller.controls(obs, noms[k], gains, sum(extra[1:], extra[0]) if extra else None,
+                                params.vfoot_nominal)
         landing = call(swing, "land", Land(u, t_stride, odd, config))
         u = landing.controls
         forces = tuple(call(d, "stance", Stance(u.theta_end, t, odd, config)) for d in devices)
@@ -253,6 +255,10 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                   cost_inputs(outs, states[sensing.name], schedule, carry.prev_t2, config))
     J = sensed_cost(J_true, z.energy_mult, z.energy_add, params)
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
+    low = jnp.asarray(False)
+    if config.fall_com_height is not None:   # the lowest height of the stance phases
+        low = jnp.cos(jnp.max(jnp.abs(outs.theta_end))) < config.fall_com_height
+        fell = fell | low
     stop = carry.fallen | fell
     # 8-11. The learner records the stride and refits (a fallen walker's window is kept).
     x, x_next = carry.s, s_next
@@ -271,8 +277,8 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
                 prev_t2=outs.second_half_time[1], fallen=carry.fallen,
                 fall_stride=carry.fall_stride, fall_cause=carry.fall_cause)
     new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
-    cause = jnp.select([outs.fallen[0], outs.fallen[1], ~jnp.all(jnp.isfinite(s_next))],
-                       [1, 2, 3], 4).astype(jnp.int32)
+    cause = jnp.select([outs.fallen[0], outs.fallen[1], ~jnp.all(jnp.isfinite(s_next)), low],
+                       [1, 2, 3, 5], 4).astype(jnp.int32)
     first = ~carry.fallen & fell
     new = new._replace(i=i + 1, fallen=stop,
                        fall_stride=jnp.where(first, i, carry.fall_stride),

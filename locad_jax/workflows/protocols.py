@@ -370,3 +370,15 @@ ROEMMICH_SHORT_ABRUPT = Protocol([
     _P(120, SLOW, label="baseline"), _P(150 - _RR, FAST, SLOW, "adaptation"),
     _P(300 - _RR, SLOW, label="washout"), _P(600 - _RR, FAST, SLOW, "readaptation"),
 ], **_R)
+
+
+def safety_split(d: float) -> Protocol:
+    """The follow-up's manuscript protocol (Kang, Mitra & Seethapathi; invLocAd's
+    matlab/manuscript/README.md): 60 s tied at 1 m/s, then 45 min split, the first 25 s a
+    ramp, belt 1 at (1 + d/2) and belt 2 at (1 - d/2) m/s, every speed halved as their
+    engine does (``speed_divisor`` 2: the m/s value x 0.5 in units of sqrt(g L)), leg
+    length 1 m (their time unit sqrt(1 m / g))."""
+    v = lambda x: -0.5 * x  # noqa: E731   (the model's sign: belts move backward)
+    return Protocol([_P(60, v(1.0), label="baseline"),
+                     _P(2675, v(1 + d / 2), v(1 - d / 2), "adaptation")],
+                    ramp_s=25.0, leg_length=1.0)

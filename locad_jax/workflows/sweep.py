@@ -15,6 +15,12 @@ A sweep spec (TOML; shipped ones are in ``sweeps/``)::
     #                           # log-normal CV (0: none), or text "truncnormal:10%"
     [vary]                    # optional: per-participant distributions at every point
     learning_rate = "lognormal:0.25"      # (locad_jax.workflows.variability)
+    output = "summary"        # optional: one row per (point, participant) instead of
+    summary_strides = 100     #   per stride: means over the last strides (SUMMARY_DOC)
+
+A grid (or a point) may also name ``experiment``: a list of experiments, one axis of the
+grid (for example the follow-up's three speed differences); they must share their
+components, strides, leg length and phase timing (their belt speeds and settings differ).
 
 Every (point, participant) pair is one row of a population; rows run in
 chunks sized to the memory budget. A chunk is a self-contained unit of work
@@ -50,7 +56,12 @@ from .table import TABLE_RECORDS, column_metadata
 #: Sweepable names: every scalar traced parameter, plus the belt-noise size (m/s).
 SWEEPABLE = tuple(n for n, leaf in specs().items() if leaf.spec.shape == ()) + ("belt_noise_sd",)
 SPEC_KEYS = {"experiment", "participants", "seed", "strides", "record_every",
-             "memory_budget_mb", "grid", "point", "name", "description", "vary"}
+             "memory_budget_mb", "grid", "point", "name", "description", "vary", "output",
+             "summary_strides"}
+#: What ``output = "summary"`` writes per (point, participant) row.
+SUMMARY_DOC = ("fallen (bool: it fell), fall_stride (-1: none), and per numeric column of the "
+               "table its mean over the run's last summary_strides strides (NaN for a walker "
+               "that fell)")
 #: Prefix of a grid key that sets a per-participant distribution (``vary.learning_rate``).
 VARY = "vary."
 
@@ -77,7 +88,8 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
         raise ValueError(f"{path}: missing 'experiment'" + (
             " (a claims grid? run it with `locad claims --grid`)" if "claims" in str(path)
             else ""))
-    exp = experiments.find(spec["experiment"], os.path.dirname(os.path.abspath(path)))
+    spec_dir = os.path.dirname(os.path.abspath(path))
+    exp = experiments.find(spec["experiment"], spec_dir)
     if ("grid" in spec) == ("point" in spec):
         raise ValueError(f"{path}: give exactly one of [grid] or [[point]]")
     if "grid" in spec:
@@ -85,8 +97,12 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
         lists = [spec["grid"][k] if isinstance(spec["grid"][k], list) else [spec["grid"][k]]
                  for k in names]
         points = [dict(zip(names, combo)) for combo in itertools.product(*lists)]
+        # every value checked once, the other axes at their first (the checks are per
+        # parameter and per experiment: a product's every point is then valid)
+        checked = [dict(zip(names, [x[0] for x in lists]), **{n: v})
+                   for n, x in zip(names, lists) for v in x] if points else []
     else:
-        points = [dict(p) for p in spec["point"]]
+        points = checked = [dict(p) for p in spec["point"]]
     if not points:
         raise ValueError(f"{path}: the sweep has no points")
     if not isinstance(spec.get("vary", {}), dict):
@@ -95,7 +111,7 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
         exp = exp.with_vary(spec.get("vary", {}))
     except ValueError as err:
         raise ValueError(f"{path}: [vary] {err}") from None
-    for p in points:
+    for p in checked:
         for k, v in p.items():
             if k.startswith(VARY):
                 try:
@@ -104,22 +120,31 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
                 except ValueError as err:
                     raise ValueError(f"{path}: {err}") from None
                 continue
+            if k == "experiment":
+                continue
             if k not in SWEEPABLE:
                 raise ValueError(f"{path}: unknown sweep parameter {k!r}; "
                                  f"known: {', '.join(SWEEPABLE)}")
             experiments.number(path, f"sweep parameter {k}", v)
         plain = _plain(p)
+        pexp = _point_exp(exp, p, spec_dir)
         try:
-            validate_params(replace_params(exp.params(), **plain))
-            check_selected(Config(**exp.config), replace_params(exp.params(), **plain))
-            experiments.validate_vary(_point_exp(exp, p), **plain)
+            validate_params(replace_params(pexp.params(), **plain))
+            check_selected(Config(**pexp.config), replace_params(pexp.params(), **plain))
+            experiments.validate_vary(pexp, **plain)
         except ValueError as err:
             raise ValueError(f"{path}: sweep point {p}: {err}") from None
         if "belt_noise_sd" in p:
             if exp.protocol.noise is None:
                 raise ValueError(f"{path}: belt_noise_sd: experiment {exp.name!r} has no belt noise")
             experiments.number(path, "sweep parameter belt_noise_sd", p["belt_noise_sd"], minimum=0)
+    _check_experiment_axis(path, exp, points, spec_dir)
+    if spec.get("output", "strides") not in ("strides", "summary"):
+        raise ValueError(f"{path}: output {spec['output']!r}: must be \"strides\" or "
+                         "\"summary\"")
     num = experiments.number
+    if "summary_strides" in spec:
+        spec["summary_strides"] = num(path, "summary_strides", spec["summary_strides"], True, 1)
     spec = dict(spec, points=points,
                 participants=num(path, "participants", spec.get("participants", 8), True, 1),
                 seed=num(path, "seed", spec.get("seed", 0), True, 0),
@@ -144,18 +169,45 @@ def rows_per_chunk(n_records: int, budget_mb: float) -> int:
 
 def _plain(point) -> dict:
     """A point's parameter changes (without ``belt_noise_sd``, which is the protocol's,
-    and the ``vary.*`` distributions)."""
-    return {k: v for k, v in point.items() if k != "belt_noise_sd" and not k.startswith(VARY)}
+    its ``experiment`` and the ``vary.*`` distributions)."""
+    return {k: v for k, v in point.items()
+            if k not in ("belt_noise_sd", "experiment") and not k.startswith(VARY)}
 
 
-def _point_exp(exp, point):
-    """The experiment with the point's ``vary.*`` distributions."""
+def _point_exp(exp, point, spec_dir="."):
+    """The point's experiment (its ``experiment``, else the spec's: then with the spec's
+    experiment's per-participant distributions) with the point's ``vary.*`` ones."""
+    if "experiment" in point:
+        exp = experiments.find(str(point["experiment"]), spec_dir)._replace(varied=exp.varied)
     return exp.with_vary({k[len(VARY):]: v for k, v in point.items() if k.startswith(VARY)})
 
 
-def _varied_names(exp, points) -> list:
+def _check_experiment_axis(path, exp, points, spec_dir):
+    """ValueError naming the file unless the points' experiments share what one batch
+    shares: components, strides, records, leg length and phase timing."""
+    names = dict.fromkeys(str(p["experiment"]) for p in points if "experiment" in p)
+    base = (exp.config, exp.n_strides, exp.records, exp.protocol.leg_length,
+            tuple(np.round(exp.protocol.knots()[:, 0], 9)),
+            tuple(ph.label for ph in exp.protocol.phases))
+    for n in names:
+        try:
+            e = experiments.find(n, spec_dir)
+        except ValueError as err:
+            raise ValueError(f"{path}: experiment {n!r}: {err}") from None
+        got = (e.config, e.n_strides, e.records, e.protocol.leg_length,
+               tuple(np.round(e.protocol.knots()[:, 0], 9)),
+               tuple(ph.label for ph in e.protocol.phases))
+        for what, a, b in zip(("components", "strides", "records", "leg length",
+                               "phase timing", "phase labels"), base, got):
+            if a != b:
+                raise ValueError(f"{path}: experiment {n!r}: its {what} differ from "
+                                 f"{exp.name!r}'s ({b} vs {a}); a grid's experiments share "
+                                 "them")
+
+
+def _varied_names(exp, points, spec_dir=".") -> list:
     """Parameters drawn per participant at any point (each gets a column)."""
-    return sorted({n for p in points for n in _point_exp(exp, p).varied_names})
+    return sorted({n for p in points for n in _point_exp(exp, p, spec_dir).varied_names})
 
 
 def spec_experiment(spec, spec_dir):
@@ -164,10 +216,11 @@ def spec_experiment(spec, spec_dir):
     return exp.with_vary(spec.get("vary", {}))
 
 
-def _point_params(exp, keys, point):
+def _point_params(exp, keys, point, spec_dir="."):
     """Parameters (with the experiment's per-participant draws) and schedule of one point."""
     plain = _plain(point)
-    params, schedule = _point_exp(exp, point).population(keys, **plain)
+    exp = _point_exp(exp, point, spec_dir)
+    params, schedule = exp.population(keys, **plain)
     if "belt_noise_sd" in point:
         if exp.protocol.noise is None:
             raise ValueError(f"belt_noise_sd: experiment {exp.name!r} has no belt noise")
@@ -177,7 +230,7 @@ def _point_params(exp, keys, point):
     return params, schedule
 
 
-def _batch(exp, rows, keys_all, points):
+def _batch(exp, rows, keys_all, points, spec_dir="."):
     """Stack the rows' parameters and schedules into one population (rows in order)."""
     groups = {}
     for g, j in rows:
@@ -185,8 +238,11 @@ def _batch(exp, rows, keys_all, points):
     parts = []
     for g, js in groups.items():
         keys = keys_all[jnp.asarray(js)]
-        params, sched = _point_params(exp, keys, points[g])
+        params, sched = _point_params(exp, keys, points[g], spec_dir)
         params = broadcast(params, len(js))
+        if "experiment" in points[g] and sched.t.ndim == 1:   # per-row belts
+            sched = BeltSchedule(jnp.broadcast_to(sched.t, (len(js),) + sched.t.shape),
+                                 jnp.broadcast_to(sched.v, (len(js),) + sched.v.shape))
         parts.append((keys, params, sched))
     keys = jnp.concatenate([k for k, _, _ in parts])
     params = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *[p for _, p, _ in parts])
@@ -266,7 +322,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
     points = spec["points"]
     chunk = _chunks(spec, chunk_rows)[c]
     keys_all = participant_keys(spec["seed"], spec["participants"])
-    keys, params, schedule = _batch(exp, chunk, keys_all, points)
+    keys, params, schedule = _batch(exp, chunk, keys_all, points, spec_dir)
     record = TABLE_RECORDS + tuple(r for r in exp.records if r not in TABLE_RECORDS)
     res = runner.run_population(keys, params, schedule, n_strides, record,
                                 spec["record_every"], config=exp.config, progress=progress)
@@ -274,7 +330,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
     row_idx = df["participant"].to_numpy()
     df.insert(0, "point", np.asarray([g for g, _ in chunk])[row_idx])
     df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
-    varied = _varied_names(exp, points)
+    varied = _varied_names(exp, points, spec_dir)
     for name in sorted({k for p in points for k in p}):
         vals = [points[g].get(name, _default(exp, name)) for g, _ in chunk]
         if any(isinstance(v, str) for v in vals):   # a distribution's text: all as text
@@ -284,6 +340,9 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
         df.insert(1, f"{name}_nominal" if name in varied else name, vals[row_idx])
     if varied:
         df = runner.add_varied_columns(df, params, varied, row_idx)
+    if spec.get("output") == "summary":
+        grid = [f"{n}_nominal" if n in varied else n for n in {k for p in points for k in p}]
+        df = summarise(df, n_strides, spec.get("summary_strides", 100), grid + list(varied))
     info = {"chunk": c, "fingerprint": fingerprint, "rows": len(chunk),
             "wall_s": time.perf_counter() - t0, "falls": int(res.fallen.sum())}
     writing.write_parquet(df, _part(out, c), column_metadata(df.columns, varied),
@@ -339,7 +398,7 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
         "experiment": exp.name, "participants": P, "strides": n_strides, "chunk_rows": size,
         "n_chunks": len(chunks), "version": __version__, "fingerprint": fp,
         "columns_grid": sorted({k for p in points for k in p}),
-        "columns_varied": _varied_names(exp, points),
+        "columns_varied": _varied_names(exp, points, spec_dir),
     })
     todo = []
     for c in range(len(chunks)):
@@ -375,11 +434,31 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
     return os.path.join(out, "strides")
 
 
+def summarise(df, n_strides: int, last: int, keep=()):
+    """One row per (point, participant) of a chunk's table (:data:`SUMMARY_DOC`); the
+    ``keep`` columns (the grid's, the per-participant draws) are a row's own values."""
+    key = ["point", "participant"]
+    fixed = [c for c in df.columns if c not in key and (
+        c in keep or not pd.api.types.is_float_dtype(df[c]))]
+    g = df.groupby(key, sort=True)
+    out = g[[c for c in fixed if c not in ("stride", "fallen", "phase")]].first()
+    out["fallen"] = g["fallen"].any()
+    first = df[df["fallen"].astype(bool)].groupby(key)["stride"].min()
+    out["fall_stride"] = first.reindex(out.index).fillna(-1).astype(np.int64)
+    floats = [c for c in df.columns if c not in key and c not in fixed]
+    tail = df[df["stride"] >= n_strides - last].groupby(key)[floats].mean()
+    out = out.join(tail)
+    out.loc[out["fallen"], floats] = np.nan
+    return out.reset_index()
+
+
 def _note(info) -> dict:
     return {k: info[k] for k in ("rows", "wall_s", "falls")}
 
 
 def _default(exp, name):
+    if name == "experiment":
+        return exp.name
     if name.startswith(VARY):
         d = exp.varied.get(name[len(VARY):])
         if name == VARY + "learning_rate" and d is None and exp.learning_rate_spread:
@@ -395,5 +474,5 @@ def load(out: str) -> pd.DataFrame:
     return pd.read_parquet(os.path.join(out, "strides"))
 
 
-__all__ = ["SWEEPABLE", "load", "load_spec", "run_chunk", "run_sweep", "rows_per_chunk",
-           "spec_experiment"]
+__all__ = ["SUMMARY_DOC", "SWEEPABLE", "load", "load_spec", "run_chunk", "run_sweep",
+           "rows_per_chunk", "spec_experiment", "summarise"]

@@ -20,11 +20,15 @@ swing          ``point_foot``      :mod:`.swing` (Fig. 2b)
 objective      ``energy_symmetry``, :mod:`.objectives`, :mod:`.task_error` (Fig. 8)
                ``energy``,
                ``symmetry``,
-               ``task_error``
+               ``task_error``,
+               ``state_error``,
+               ``fall_risk``,      :mod:`.fall_risk` (the follow-up model)
+               ``fall_risk_capture``
 =============  ==================  ===============================================
 """
 
-from . import contexts, explicit, learner, memory, objectives, pacing, sensing, swing
+from . import (contexts, explicit, fall_risk, learner, memory, objectives, pacing, sensing,
+               swing)
 from .devices import DEVICES, periodic
 
 #: Built-in components in registration order (the order of ``Params``' groups).
@@ -34,4 +38,5 @@ BUILTIN = (
     sensing.VELOCITY_NOISE, sensing.OBSERVER,
     objectives.ENERGY_SYMMETRY, objectives.ENERGY, objectives.SYMMETRY, objectives.TASK_ERROR,
     DEVICES[3], pacing.METRONOME, objectives.STATE_ERROR, periodic.LEARNED,
+    fall_risk.MARGIN, fall_risk.CAPTURE,
 )

@@ -293,5 +293,36 @@ _ALL += [
                config=_FREQ_CONFIG),
 ]
 
+# The lab's follow-up model (Kang, Mitra & Seethapathi; MIT-Motor-Control/invLocAd,
+# matlab/manuscript/README.md: its manuscript engine's settings and protocol, their
+# docs/model.md: the fall-risk objective). docs/beyond/safety.md.
+#: Strides of a safety-split trial: the engine's budget, 2 time units per step over the
+#: 2,760 s protocol (2,760 s / sqrt(1 m / g) / 4: their 2,161 iterations of 2 steps).
+SAFETY_STRIDES = 2161
+#: Speed differences d (m/s) of the follow-up's three conditions.
+SAFETY_SPEED_DIFFERENCES = (0.4, 0.7, 1.0)
+#: The engine's settings that differ from the release's (their README's table).
+SAFETY_SETTINGS = {"learning_rate": 0.02, "exploration": 0.01, "lambda_energy": 0.5,
+                   "trust_region": 0.5, "energy_noise_mult": 0.01, "memory_rate": 0.0,
+                   "memory_formation_rate": 0.0, "vfoot_nominal": -0.5}
+SAFETY_CONFIG = {"objective": "fall_risk", "fall_com_height": 0.0}
+
+
+def _safety(d: float) -> Experiment:
+    return Experiment(
+        f"safety-split-{d:.1f}", "", "follow-up (Kang et al.)",
+        f"the follow-up's manuscript protocol: 1 min tied, 45 min split (from a 25 s ramp) at "
+        f"(1 +- {d:g}/2) m/s halved (their speed divisor 2, in units of sqrt(g x 1 m): "
+        f"belts {0.5 * (1 + d / 2):g}/{0.5 * (1 - d / 2):g}), leg length 1 m (their time "
+        "unit sqrt(1 m / g)); their engine's learning rate 0.02, exploration 0.01, energy "
+        "weight 0.5, trust region 0.5 sigma sqrt 8, energy noise 1%, memory off, nominal belt "
+        "speed -0.5 in the velocity feedback, a fall when the mass passes below the ground; "
+        "objective fall_risk (w = fall_risk.weight, default 0)",
+        pr.safety_split(d), SAFETY_STRIDES, dict(SAFETY_SETTINGS), config=dict(SAFETY_CONFIG),
+        records=("com_height_min", "fall_risk_penalty"))
+
+
+_ALL += [_safety(d) for d in SAFETY_SPEED_DIFFERENCES]
+
 #: The built-in experiments, in the order ``locad experiments`` lists them.
 BUILTIN = tuple(_ALL)

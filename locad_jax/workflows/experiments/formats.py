@@ -115,7 +115,9 @@ and sensitivity figures; an interrupted sweep resumes where it stopped (with
 the same options), and the numbers do not depend on the chunk size, bit for
 bit. `--participants`, `--seed` and `--strides` replace the spec's values.
 Shipped sweeps (`locad_jax.sweeps`): `learning-rate` (Fig. 4b), `memory-rate`
-(4c), `sensory-noise` (4d), `feedback-gains` (Fig. 3, falls).
+(4c), `sensory-noise` (4d), `feedback-gains` (Fig. 3, falls), `fall-risk-grid`
+(the follow-up model's 20 x 20 grid x 50 trials x 3 speed differences x 3
+fall-risk weights, a row per trial: docs/beyond/safety.md).
 
 ```toml
 experiment = "classic-split-belt"  # required: a name, or a TOML experiment (relative to the spec)
@@ -126,9 +128,12 @@ seed = 0                            # default 0
 strides = 3950                      # default: the experiment's
 record_every = 5                    # keep every k-th stride in the table (default 1)
 memory_budget_mb = 1500             # sizes the chunks of rows (default 1500)
+output = "strides"                  # or "summary": a row per trial (below)
+summary_strides = 100               # "summary": means over the last strides (default 100)
 
 [grid]                              # the product of these lists ...
 learning_rate = [4e-5, 1.2e-4, 2.4e-4]
+# experiment = ["safety-split-0.4", "safety-split-1.0"]  # an axis of experiments
 "vary.learning_rate" = [0, 0.25]    # a distribution per point: a number is a log-normal CV
 # ... or a list of points instead of [grid]:
 # [[point]]
@@ -148,12 +153,16 @@ exploration = "lognormal:0.1"
 | `strides` | strides | the experiment's | strides simulated (`--strides`) |
 | `record_every` | strides | 1 | keep every k-th stride in the table |
 | `memory_budget_mb` | MB | 1500 | sizes the chunks of rows |
+| `output` | - | `"strides"` | `"summary"`: a row per (point, participant): `fallen`, `fall_stride` (-1: none) and each numeric column's mean over the last `summary_strides` strides (NaN for a walker that fell); `locad sweep` then writes `cells.csv` (per point: `trials`, `fall_probability`, the survivors' means) and heat maps of the fall probability over the grid's last two axes |
+| `summary_strides` | strides | 100 | strides averaged by `output = "summary"` |
 | `[grid]` | each parameter's | - | lists whose product is the points |
 | `[[point]]` | each parameter's | - | the points one by one (instead of `[grid]`) |
 | `[vary]` | - | none | per-participant distributions at every point |
 
-A grid may set any scalar parameter and `belt_noise_sd` (m/s, for
-experiments with belt noise); every value is checked against the parameter's
+A grid may set any scalar parameter, `belt_noise_sd` (m/s, for
+experiments with belt noise) and `experiment` (a list: an axis of experiments that
+share their components, strides, records, leg length and phase timing; their belt
+speeds and settings may differ); every value is checked against the parameter's
 range, and against the experiment's components, before anything runs. The
 sensitivity figures measure the first three stretches of unchanged belt
 speeds (baseline, perturbation, post), whatever the phases are labelled.

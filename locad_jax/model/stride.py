@@ -257,7 +257,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     fell = outs.fallen[0] | outs.fallen[1] | ~jnp.all(jnp.isfinite(s_next)) | ~jnp.isfinite(J)
     low = jnp.asarray(False)
     if config.fall_com_height is not None:   # the lowest height of the stance phases
-        low = jnp.cos(jnp.max(jnp.abs(outs.theta_end))) < config.fall_com_height
+        low = walker.lowest_height(outs.theta_end) < config.fall_com_height
         fell = fell | low
     stop = carry.fallen | fell
     # 8-11. The learner records the stride and refits (a fallen walker's window is kept).

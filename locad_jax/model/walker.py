@@ -53,6 +53,14 @@ class StepOut(NamedTuple):
     state_next: jnp.ndarray      # (5,) mid-stance state the step reaches
 
 
+def lowest_height(theta_end):
+    """(...) the lowest centre-of-mass height ``cos theta`` (leg lengths) of a stride's
+    stance phases from its (..., 2) end-of-stance angles: within a half step theta rises
+    monotonically and the new leg lands at ``-theta_e``, so the extreme angle is the
+    largest ``|theta_e|`` (exact)."""
+    return jnp.cos(jnp.max(jnp.abs(theta_end), axis=-1))
+
+
 def energy_rate(step_energy, step_time):
     """Stride-average metabolic rate ``(E1 + E2) / (T1 + T2)`` from (..., 2) arrays."""
     return jnp.sum(step_energy, axis=-1) / jnp.sum(step_time, axis=-1)

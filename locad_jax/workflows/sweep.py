@@ -182,23 +182,27 @@ def _point_exp(exp, point, spec_dir="."):
     return exp.with_vary({k[len(VARY):]: v for k, v in point.items() if k.startswith(VARY)})
 
 
+#: What the experiments of one grid share (one batch): names and the field of each.
+_SHARED = ("components", "strides", "records", "leg length", "phase timing", "phase labels")
+
+
+def _shared(e) -> tuple:
+    """:data:`_SHARED` of experiment ``e``."""
+    return (e.config, e.n_strides, e.records, e.protocol.leg_length,
+            tuple(np.round(e.protocol.knots()[:, 0], 9)),
+            tuple(ph.label for ph in e.protocol.phases))
+
+
 def _check_experiment_axis(path, exp, points, spec_dir):
     """ValueError naming the file unless the points' experiments share what one batch
-    shares: components, strides, records, leg length and phase timing."""
-    names = dict.fromkeys(str(p["experiment"]) for p in points if "experiment" in p)
-    base = (exp.config, exp.n_strides, exp.records, exp.protocol.leg_length,
-            tuple(np.round(exp.protocol.knots()[:, 0], 9)),
-            tuple(ph.label for ph in exp.protocol.phases))
-    for n in names:
+    shares (:data:`_SHARED`)."""
+    base = _shared(exp)
+    for n in dict.fromkeys(str(p["experiment"]) for p in points if "experiment" in p):
         try:
-            e = experiments.find(n, spec_dir)
+            got = _shared(experiments.find(n, spec_dir))
         except ValueError as err:
             raise ValueError(f"{path}: experiment {n!r}: {err}") from None
-        got = (e.config, e.n_strides, e.records, e.protocol.leg_length,
-               tuple(np.round(e.protocol.knots()[:, 0], 9)),
-               tuple(ph.label for ph in e.protocol.phases))
-        for what, a, b in zip(("components", "strides", "records", "leg length",
-                               "phase timing", "phase labels"), base, got):
+        for what, a, b in zip(_SHARED, base, got):
             if a != b:
                 raise ValueError(f"{path}: experiment {n!r}: its {what} differ from "
                                  f"{exp.name!r}'s ({b} vs {a}); a grid's experiments share "

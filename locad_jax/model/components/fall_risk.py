@@ -43,6 +43,7 @@ import jax.numpy as jnp
 
 from ..component import Column, Component, Record
 from ..spec import Spec
+from ..walker import lowest_height
 from .objectives import stride_cost
 
 
@@ -109,7 +110,7 @@ def _capture(o, inputs, fr):
 def _record(phi_fn):
     def record(state, inputs, params):
         o = inputs.outs
-        return state, {"com_height_min": jnp.min(segment_heights(o.theta_end)),
+        return state, {"com_height_min": lowest_height(o.theta_end),
                        "fall_risk_penalty": phi_fn(o, inputs, params.fall_risk)}
     return record
 

@@ -315,7 +315,7 @@ def test_reverse_mode_equals_forward_mode(schedule):
     kw = dict(schedule=schedule, config=cfg, seed=3, participants=P)
     names = ["exploration", "learning_rate"]
     fwd = D.gradient_function(obj, names, mode="forward", **kw)
-    rev = D.gradient_function(obj, names, mode="reverse", block=BLOCK, **kw)
+    rev = D.gradient_function(obj, names, mode="reverse", block=N // 3, **kw)   # no remainder
     assert rev.config.half_step_jacobian and not fwd.config.half_step_jacobian
     (vf, gf), (vr, gr) = fwd(), rev()
     np.testing.assert_allclose(float(vr), float(vf), rtol=1e-13)

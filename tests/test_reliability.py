@@ -302,6 +302,25 @@ def test_bitwise_same_numbers_at_any_population_size(short):
     assert np.nanmax(np.abs(tables[5].step_length_asymmetry)) > 0.05   # crosses the split
 
 
+def test_a_row_has_the_same_bits_in_a_large_block_as_in_a_small_one(short):
+    """A population of LARGE_ROWS + 2 rows runs its first rows as one large block, its
+    last two in a small one: each row's numbers are its 1-row run's (a small block), its
+    table too."""
+    from locad_jax.workflows.blocks import BLOCK_ROWS, LARGE_ROWS, block_index
+
+    assert [len(b) for b in block_index(LARGE_ROWS + 2)] == [LARGE_ROWS, BLOCK_ROWS]
+    e = ex.load_toml(short)
+    big = runner.run(e, LARGE_ROWS + 2, seed=3)
+    table = big.table(e.protocol)
+    for j in (0, LARGE_ROWS - 1, LARGE_ROWS + 1):
+        one = runner.run(e, 1, seed=3, first=j)
+        for k, v in one.records.items():
+            assert np.array_equal(big.records[k][j:j + 1], v, equal_nan=True), (j, k)
+        mine = table[table.participant == j].reset_index(drop=True)
+        pd.testing.assert_frame_equal(mine.assign(participant=0), one.table(e.protocol),
+                                      check_exact=True)
+
+
 def test_bitwise_same_sweep_at_any_chunk_size(short, tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text(f'experiment = "{short}"\nparticipants = 3\nseed = 1\n[grid]\n'

@@ -228,3 +228,35 @@ def test_a_summary_sweep_over_experiments_is_each_experiments_own_run(tmp_path):
     paths = cl.heatmaps(table.assign(lambda_energy=0.75), str(tmp_path), "learning_rate",
                         "lambda_energy", panels="experiment")
     assert len(paths) == 1 and os.path.getsize(paths[0]) > 1000
+
+
+# --- fits with and without the fall term to an energy time course (issue 24, item 6) ------
+
+@pytest.mark.slow
+def test_an_energy_fit_with_the_fall_term_explains_data_walked_with_one(tmp_path):
+    """The follow-up's model comparison on synthetic data: 4 participants walk the worked
+    example's split belt (docs/FITTING.md) under the fall-risk theory (w = 10, learning
+    rate 4e-5); their 1 Hz energy time course alone is fitted by the theories with and
+    without the fall term (learning rate, energy weight and w free; leave-one-participant-
+    out units). The generating theory must have the lower held-out error (at w > 0 the
+    learner trades energy for height margin, so the energy falls further than the
+    energy-plus-symmetry learner's; docs/beyond/safety.md has the numbers)."""
+    from locad_jax.tools import fitting_example as fx
+    from locad_jax.workflows import theories, theory_comparison
+
+    paths = fx.copy_to(str(tmp_path))
+    e = experiments.find(paths["example-split.toml"])
+    truth = theories.apply(e, "fall-risk")
+    truth = truth._replace(settings={**truth.settings, "learning_rate": 4e-5})
+    t = runner.run(truth, 4, fx.SEED, fx.STRIDES).table(truth.protocol)
+    onset = int(t[t.phase == "adaptation"].stride.min())
+    # the fitted experiments' own strides end a little earlier or later: 15 s inside
+    energy = fx.energy_course(t, onset, end_s=t.time_s.max() - 15)
+    table, fits = theory_comparison.compare(
+        energy, e, ["energy-plus-symmetry", "fall-risk"], target="energy",
+        energy_onset="adaptation", seed=1, participants_model=4, starts=1, iterations=20,
+        start_values={"learning_rate": 6e-5})
+    print(table.drop(columns="parameters").to_string())
+    held = dict(zip(table.theory, table.held_out_mse))
+    assert table.theory.iloc[0] == "fall-risk", held
+    assert fits["fall-risk"].values["fall_risk.weight"] > 0

@@ -144,17 +144,7 @@ def simulate(out: str) -> dict:
     wide = pd.DataFrame(rows)
 
     onset = int(full[full.phase == "adaptation"].stride.min())
-    energy = []
-    for p, g in full.groupby("participant"):
-        g = g.sort_values("stride")
-        rate = g.metabolic_rate_calorimetry.to_numpy()
-        t0, period = g.time_s.to_numpy(), g.stride_period.to_numpy()
-        times = np.arange(np.ceil(t0[FIRST_RECORDED]), t0[-1] + period[-1])
-        k = np.searchsorted(t0, times, side="right") - 1
-        energy.append(pd.DataFrame({"participant": p, "time_s": times,
-                                    "energy_percent_change":
-                                    (100 * (rate[k] / rate[onset] - 1)).round(5)}))
-    energy = pd.concat(energy, ignore_index=True)
+    energy = energy_course(full, onset).round({"energy_percent_change": 5})
 
     conditions = pd.concat(
         [tt[tt.stride >= FIRST_RECORDED][["participant", "stride", "step_length_asymmetry"]]
@@ -174,6 +164,26 @@ def simulate(out: str) -> dict:
         "wide_counts": list(WIDE_COUNTS), "fast_leg": "right",
         "command": "python -m locad_jax.tools.fitting_example --write"}, paths["truth.json"])
     return paths
+
+
+def energy_course(table, onset: int, first: int = FIRST_RECORDED, end_s: float | None = None):
+    """The 1 Hz energy table calorimetry would record from a run's per-stride ``table``:
+    per participant, ``time_s`` on whole seconds from stride ``first``'s start to the end
+    of its last stride (or ``end_s``), ``energy_percent_change`` the calorimetry-lagged
+    metabolic rate of the stride under way, in percent of its value at stride ``onset``."""
+    import pandas as pd
+
+    out = []
+    for p, g in table.groupby("participant"):
+        g = g.sort_values("stride")
+        rate = g.metabolic_rate_calorimetry.to_numpy()
+        t0, period = g.time_s.to_numpy(), g.stride_period.to_numpy()
+        end = t0[-1] + period[-1] if end_s is None else min(end_s, t0[-1] + period[-1])
+        times = np.arange(np.ceil(t0[first]), end)
+        k = np.searchsorted(t0, times, side="right") - 1
+        out.append(pd.DataFrame({"participant": p, "time_s": times,
+                                 "energy_percent_change": 100 * (rate[k] / rate[onset] - 1)}))
+    return pd.concat(out, ignore_index=True)
 
 
 def main(argv=None) -> int:

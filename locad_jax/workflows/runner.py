@@ -21,7 +21,7 @@ from ..model.schedule import BeltSchedule
 from ..population.inputs import check_run
 from ..population.simulation import init_population_carry, simulate_population
 from ..population.streams import participant_keys
-from .blocks import block_index
+from .blocks import BLOCK_ROWS, block_index
 from .experiments import Experiment
 from .table import TABLE_RECORDS, population_table
 
@@ -108,16 +108,18 @@ def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
 
 
 def device_groups(blocks: list) -> list:
-    """Blocks run together, one per local device: with D devices, D consecutive
-    blocks' rows form one call (padded with copies of the first block), sharded so
-    that each device holds one block of :data:`BLOCK_ROWS` rows, the shape every
-    block has on one device (:func:`locad_jax.population.simulation.row_sharding`). One
-    device: the blocks themselves."""
+    """Blocks run together, one per local device: with D devices, D consecutive blocks of
+    one size form one call (the small ones padded with copies of the first small block),
+    sharded so that each device holds one block, the shape every block of that size has
+    on one device (:func:`locad_jax.population.simulation.row_sharding`). One device:
+    the blocks themselves."""
     d = jax.local_device_count()
     if d < 2:
         return blocks
-    blocks = blocks + [blocks[0]] * (-len(blocks) % d)
-    return [np.concatenate(blocks[i:i + d]) for i in range(0, len(blocks), d)]
+    large = [b for b in blocks if len(b) != BLOCK_ROWS]
+    small = [b for b in blocks if len(b) == BLOCK_ROWS]
+    small = small + small[:1] * (-len(small) % d)
+    return [np.concatenate(g[i:i + d]) for g in (large, small) for i in range(0, len(g), d)]
 
 
 def restart_clock(bar, desc: str) -> None:
@@ -134,11 +136,11 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                    progress: bool = False, config: dict | None = None) -> PopulationRun:
     """Simulate a population (one row per key) in blocks of rows and chunks of strides.
 
-    Every block has :data:`~locad_jax.workflows.blocks.BLOCK_ROWS` rows (the
-    last padded with copies of a real row, dropped afterwards) and every
-    parameter is given per row, so all populations run through one compiled
-    program and a row's numbers are bitwise the same whatever the population
-    size or the rows around it. The configuration is resolved once, for every
+    The rows run as blocks (:mod:`~locad_jax.workflows.blocks`: of 256 rows while
+    enough remain, then of 16, the last padded with copies of a real row, dropped
+    afterwards) and every parameter is given per row, so all populations run through
+    the same two compiled programs and a row's numbers are bitwise the same whatever
+    the population size or the rows around it. The configuration is resolved once, for every
     chunk.
 
     Args:
@@ -161,9 +163,11 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     params, schedule, cfg, _ = check_run(params, schedule, static, n_rows)
     per_row = broadcast(params, n_rows)
     batched = np.ndim(schedule.t) == 2
+    calls = device_groups(block_index(n_rows, jax.local_device_count()))
     blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
                BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
-              for ix in device_groups(block_index(n_rows))]
+              for ix in calls]
+    real = [len(np.unique(ix)) for ix in calls]   # unpadded rows (the progress bar)
     carries = [init_population_carry(s, cfg, len(k), params=p) for k, p, s in blocks]
     recs, strides = [[] for _ in blocks], []
     t0 = time.perf_counter()
@@ -180,8 +184,7 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                 recs[b].append(jax.device_get(res.records))
                 if b == 0:
                     strides.append(np.asarray(res.stride[0]))
-                size = len(k)
-                bar.update(max(0, min(size, n_rows - b * size)) * step)
+                bar.update(real[b] * step)
                 if b == 0 and done == 0:
                     restart_clock(bar, "simulating")
             done += step

@@ -30,7 +30,7 @@ where it stopped, and chunks run anywhere: :func:`run_chunk` is the task a
 Dask cluster runs (``run_sweep(..., client=...)``, :mod:`locad_jax.workflows.cluster`).
 Participant j uses the same key at every grid point (common random numbers),
 so the same seed gives the same numbers, bitwise, at any chunk size (every
-chunk runs as blocks of :data:`locad_jax.workflows.blocks.BLOCK_ROWS` rows).
+chunk runs as the runner's blocks: :mod:`locad_jax.workflows.blocks`).
 """
 
 import hashlib
@@ -51,6 +51,7 @@ from ..model.schedule import BeltSchedule
 from ..population import streams
 from ..population.streams import participant_keys
 from . import experiments, protocols, runner, variability as va, writing
+from .blocks import LARGE_ROWS
 from .table import TABLE_RECORDS, column_metadata
 
 #: Sweepable names: every scalar traced parameter, plus the belt-noise size (m/s).
@@ -162,9 +163,12 @@ def _fingerprint(spec) -> str:
 
 
 def rows_per_chunk(n_records: int, budget_mb: float) -> int:
-    """Rows that fit a memory budget: ~60 floats per recorded stride plus work space."""
+    """Rows that fit a memory budget: ~60 floats per recorded stride plus work space;
+    a multiple of the large block (:data:`~locad_jax.workflows.blocks.LARGE_ROWS`) when
+    it holds one."""
     per_row = (n_records * 60 + 4000) * 8 * 3
-    return int(max(1, min(4096, budget_mb * 2**20 // per_row)))
+    n = int(max(1, min(4096, budget_mb * 2**20 // per_row)))
+    return n - n % LARGE_ROWS if n >= LARGE_ROWS else n
 
 
 def _plain(point) -> dict:

@@ -152,9 +152,9 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
     component's), the measures of :func:`locad_jax.workflows.measures.per_stride`
     and phase (when ``protocol`` is given). From a participant's fall on,
     every column but participant, stride, fallen and phase is NaN. The
-    measures are computed in blocks of
-    :data:`locad_jax.workflows.blocks.BLOCK_ROWS` participants, so a
-    participant's numbers do not depend on the population size.
+    measures are computed in the runner's blocks of participants
+    (:func:`locad_jax.workflows.blocks.block_index`), so a participant's numbers
+    do not depend on the population size.
     """
     import jax
     import pandas as pd

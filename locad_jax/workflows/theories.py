@@ -60,6 +60,14 @@ THEORIES = {
         "mid-stance state (lab position, belt- and lab-frame velocity, running sum), equal "
         "weights, at the eq. 11 common-speed estimate (Fig. 8b-c)", _STATE_ERROR,
         {"nominal_energy": 0.0}, ("common_speed",)),
+    "fall-risk": Theory(
+        "energy plus symmetry plus the follow-up model's fall-risk penalty w Phi on the "
+        "centre-of-mass height margin (Kang, Mitra & Seethapathi; docs/beyond/safety.md): "
+        "lambda_energy=0.75, nominal_energy=0.051, w=10",
+        {"objective": "fall_risk"},
+        {"lambda_energy": 0.75, "nominal_energy": 0.051, "fall_risk.weight": 10.0},
+        ("com_height_min", "fall_risk_penalty"),
+        free=("learning_rate", "lambda_energy", "fall_risk.weight")),
     **{f"proprioceptive-realignment-{pc}": Theory(
         f"learner off, {pc}% proprioceptive recalibration by the eqs. 10-11 observer (Fig. 9)",
         {"sensing": "observer"}, {**_NO_LEARNING, "observer.recalibration": pc / 100},

@@ -394,7 +394,7 @@ def test_experiments_list_release_and_beyond_with_the_papers_figures(capsys):
 def test_golden_tests_without_the_data_fail_with_one_line(tmp_path):
     env = {**os.environ, "LOCAD_REFERENCE_DIR": str(tmp_path / "nowhere")}
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        os.path.join(ROOT, "tests", "test_golden_onestep.py"), "-x"],
+                        os.path.join(ROOT, "tests", "test_golden_onestep.py")],
                        capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     assert r.returncode == 1, r.stdout[-2000:]
     assert "set LOCAD_REFERENCE_DIR" in r.stdout and "Traceback" not in r.stdout

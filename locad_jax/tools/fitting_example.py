@@ -178,8 +178,8 @@ def energy_course(table, onset: int, first: int = FIRST_RECORDED, end_s: float |
         g = g.sort_values("stride")
         rate = g.metabolic_rate_calorimetry.to_numpy()
         t0, period = g.time_s.to_numpy(), g.stride_period.to_numpy()
-        end = t0[-1] + period[-1] if end_s is None else min(end_s, t0[-1] + period[-1])
-        times = np.arange(np.ceil(t0[first]), end)
+        end = t0[-1] + period[-1]
+        times = np.arange(np.ceil(t0[first]), end if end_s is None else min(end_s, end))
         k = np.searchsorted(t0, times, side="right") - 1
         out.append(pd.DataFrame({"participant": p, "time_s": times,
                                  "energy_percent_change": 100 * (rate[k] / rate[onset] - 1)}))

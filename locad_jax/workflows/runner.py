@@ -167,7 +167,9 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
                BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
               for ix in calls]
-    real = [len(np.unique(ix)) for ix in calls]   # unpadded rows (the progress bar)
+    # rows of each call kept (the first n_rows of the calls in order): the progress bar's
+    sizes = np.array([len(ix) for ix in calls])
+    real = np.clip(n_rows - np.concatenate([[0], np.cumsum(sizes)[:-1]]), 0, sizes)
     carries = [init_population_carry(s, cfg, len(k), params=p) for k, p, s in blocks]
     recs, strides = [[] for _ in blocks], []
     t0 = time.perf_counter()
@@ -184,7 +186,7 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                 recs[b].append(jax.device_get(res.records))
                 if b == 0:
                     strides.append(np.asarray(res.stride[0]))
-                bar.update(real[b] * step)
+                bar.update(int(real[b]) * step)
                 if b == 0 and done == 0:
                     restart_clock(bar, "simulating")
             done += step

@@ -8,6 +8,9 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")   # strict numerics
+# One CPU device in the test processes (the commands that default to one per core
+# leave a started backend alone); tests of several devices use subprocesses.
+jax.devices()
 
 from locad_jax.tools import reference  # noqa: E402
 

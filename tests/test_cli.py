@@ -83,12 +83,13 @@ def test_shipped_sweeps_run_by_name(capsys):
 
 def test_locad_run_on_two_cpu_devices_gives_the_same_table(tmp_path):
     """``--devices 2`` (a fresh process: it must come before JAX starts) splits the
-    population over two CPU devices; the table is bitwise the one-device one."""
+    population over two CPU devices; the table is bitwise the one-device one, past the
+    learner's first fits (stride 31 on)."""
     import os
     import subprocess
     import sys
 
-    args = ["run", "classic-split-belt", "--participants", "3", "--strides", "30", "--quiet",
+    args = ["run", "classic-split-belt", "--participants", "3", "--strides", "45", "--quiet",
             "--no-compile-cache"]
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     two = subprocess.run([sys.executable, "-m", "locad_jax.cli", *args, "--devices", "2",

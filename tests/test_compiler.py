@@ -41,3 +41,27 @@ def test_import_turns_off_the_concurrency_scheduler_unless_told_otherwise():
     mine = "--xla_cpu_enable_concurrency_optimized_scheduler=true"
     assert _xla_flags({**base, "XLA_FLAGS": mine}) == mine
     assert _xla_flags({**base, "LOCAD_JAX_NO_XLA_FLAGS": "1"}) == ""
+
+
+@pytest.mark.slow   # three experiments' programs compiled twice (run and inspected)
+def test_the_model_s_programs_use_no_cpu_dependent_library_or_estimate(monkeypatch):
+    """Machine independence (docs/SCALING.md): the compiled population programs call no
+    LAPACK (scipy's OpenBLAS picks kernels, and so rounding, by CPU) and no ``rsqrt``
+    (XLA's float64 ``rsqrt`` is a hardware estimate plus Newton steps on AVX-512 CPUs)."""
+    from locad_jax.population import simulation
+    from locad_jax.workflows import experiments, runner
+
+    texts = []
+    jitted = simulation._population_jit
+
+    def spy(*args, **kwargs):
+        texts.append(jitted.lower(*args, **kwargs).compile().as_text())
+        return jitted(*args, **kwargs)
+
+    monkeypatch.setattr(simulation, "_population_jit", spy)
+    for name in ("classic-split-belt", "exo-positive", "safety-split-0.7"):
+        runner.run(experiments.get(name), 2, 0, 40)
+    assert len(texts) == 3
+    for text in texts:
+        assert "custom-call" not in text and " rsqrt(" not in text
+        assert " sine(" in text      # the inspected text is the model's program

@@ -4,6 +4,7 @@ import importlib.util
 import os
 
 import jax
+import pytest
 
 from locad_jax.tools import bench
 from locad_jax.tools import fidelity, tolerances
@@ -56,3 +57,20 @@ def test_bench_compile_rejects_an_unknown_experiment(capsys):
     with pytest.raises(SystemExit) as e:
         bench_compile.main(["nosuch"])
     assert e.value.code == 2 and "unknown experiment 'nosuch'" in capsys.readouterr().err
+
+
+@pytest.mark.slow   # six fresh processes, each compiling
+def test_the_bench_measures_the_benchmark_and_the_user_path_one_after_the_other():
+    from locad_jax import bench as user_bench
+
+    rows = user_bench.measure(participants=8, strides=12, repeats=1)
+    paths = [(r["path"], r["devices"], r.get("default", False)) for r in rows]
+    cores = user_bench.core_count()
+    assert paths == ([("simulate_population", d, False) for d in sorted({1, cores})]
+                     + [("locad run", 1, False), ("locad run", cores, True),
+                        ("locad run", 2, False), ("locad sweep", cores, True)])
+    for r in rows:
+        assert r["participants"] == 8 and r["strides"] == 12 and r["peak_mb"] > 50
+        assert r["participant_strides_per_s"] == pytest.approx(8 * 12 / r["wall_s"])
+    bench_rows = [r for r in rows if r["path"] == "simulate_population"]
+    assert all(0 < r["run_s"] < r["wall_s"] for r in bench_rows)

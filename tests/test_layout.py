@@ -18,7 +18,7 @@ REPO = os.path.dirname(ROOT)
 #: Package folders outside locad_jax/ installed inside it (pyproject's package-dir).
 MAPPED = {"analysis": os.path.join(REPO, "analysis"), "sweeps": os.path.join(REPO, "sweeps")}
 LAYERS = {"numerics": 0, "model": 1, "population": 2, "workflows": 3, "analysis": 3,
-          "sweeps": 3, "cli": 4, "tools": 4}
+          "sweeps": 3, "cli": 4, "tools": 4, "bench": 4}   # bench: `python -m locad_jax.bench`
 
 
 def _modules() -> dict:

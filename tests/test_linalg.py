@@ -14,13 +14,24 @@ def _spd(rng, batch, n=12, m=5):
             jnp.asarray(np.einsum("bki,bkj->bij", Z, Y)))
 
 
-def test_spd_solve_in_chunks_is_one_lapack_call_bitwise():
-    G, R = _spd(np.random.default_rng(0), 2 * linalg.CHUNK + 88)
-    one = jax.vmap(lambda a, b: jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b))
-    chunked = jax.jit(jax.vmap(linalg.spd_solve))
-    np.testing.assert_array_equal(chunked(G, R), one(G, R))
-    hlo = chunked.lower(G, R).compile().as_text()
-    assert hlo.count('custom_call_target="lapack_dpotrf') == 3      # 256 + 256 + 88
+def test_spd_solve_is_lapacks_cholesky_solve_to_rounding_and_calls_no_library():
+    G, R = _spd(np.random.default_rng(0), 600)
+    ours = jax.jit(jax.vmap(linalg.spd_solve))
+    ref = jax.vmap(lambda a, b: jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b))
+    # Both are backward stable: |x - x_ref| / |x| <= c n cond(G) eps, with cond(G) of
+    # these Wishart(30, 12) matrices below ~1e3 and c n ~ 12: about 3e-12.
+    x, x_ref = ours(G, R), ref(G, R)
+    scale = np.abs(np.asarray(x_ref)).max(axis=(1, 2), keepdims=True)
+    assert np.max(np.abs(np.asarray(x) - np.asarray(x_ref)) / scale) < 1e-11
+    hlo = ours.lower(G, R).compile().as_text()
+    assert "custom-call" not in hlo and "rsqrt" not in hlo      # no LAPACK, no estimate
+
+
+def test_a_rows_solution_does_not_depend_on_its_batch():
+    G, R = _spd(np.random.default_rng(3), 40)
+    batched = jax.jit(jax.vmap(linalg.spd_solve))(G, R)
+    for i in (0, 17, 39):
+        np.testing.assert_array_equal(jax.jit(linalg.spd_solve)(G[i], R[i]), batched[i])
 
 
 def test_spd_solve_differentiates_like_a_linear_solve():

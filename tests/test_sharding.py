@@ -19,7 +19,9 @@ from locad_jax.workflows import experiments
 from locad_jax.workflows import runner
 from locad_jax.workflows.protocols import CLASSIC_SPLIT_BELT
 
-N = 24
+#: Past the learner's first fits (stride 31 on: the Cholesky solve, where a one-device
+#: and a multi-device program once rounded differently) and its first refresh (stride 60).
+N = 70
 CODE = """
 import json, sys
 import numpy as np
@@ -74,9 +76,9 @@ print(jax.local_device_count(), int(res.fallen.sum()), bool(jax.numpy.isfinite(r
 
 
 def test_a_large_population_on_two_host_devices_does_not_hang():
-    """1,024 rows on 2 CPU devices of a 2-core machine: jaxlib splits a LAPACK call of 512
-    factorisations over its thread pool and, with every pool thread waiting so, hung (before
-    :func:`locad_jax.numerics.linalg.spd_solve` cut the calls into chunks below its threshold)."""
+    """1,024 rows on 2 CPU devices of a 2-core machine finish (a batched LAPACK call of 512
+    factorisations, split by jaxlib over its thread pool, once hung here; the learner now
+    calls no library)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     try:
         out = subprocess.run([sys.executable, "-c", HANG], env=env, capture_output=True,

@@ -30,13 +30,17 @@ class Interrupted(KeyboardInterrupt):
 
 def compile_cache(args) -> str | None:
     """Turn on JAX's persistent compilation cache unless switched off; returns its folder.
-    Also splits CPU work over ``--devices`` host devices when given (before JAX starts)."""
+    Also splits CPU work over ``--devices`` host devices when given, else (``run``,
+    ``sweep``) over one per core if JAX has not started yet in this process."""
     import jax
 
+    from .. import _backend_started
     from ..numerics.compiler import use_cpu_devices
 
     if getattr(args, "devices", None) is not None:
         use_cpu_devices(args.devices)
+    elif getattr(args, "every_core", False) and not _backend_started():
+        use_cpu_devices()
     if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
         return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")

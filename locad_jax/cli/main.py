@@ -65,7 +65,8 @@ def parser() -> argparse.ArgumentParser:
     jax_opts.add_argument("--quiet", action="store_true", help="no progress bar")
     jax_opts.add_argument("--devices", type=int, metavar="N",
                           help="split each population over N CPU devices, one per core to "
-                               "use (default: 1; the numbers are the same, bitwise)")
+                               "use (default: one per core for run and sweep, else 1; the "
+                               "numbers are the same, bitwise)")
 
     def command(name, fn, help, **kw):
         p = sub.add_parser(name, help=help, description=help, formatter_class=_Help, **kw)
@@ -86,6 +87,7 @@ def parser() -> argparse.ArgumentParser:
             "(select one with --with NAME or an experiment's [config])")
     r = command("run", commands.cmd_run, "simulate an experiment for a population",
                 parents=[jax_opts], epilog=FORMATS)
+    r.set_defaults(every_core=True)
     r.add_argument("experiment", nargs="?", help="a name or release alias (see `locad "
                    "experiments`) or a .toml file")
     r.add_argument("--from", dest="from_run", metavar="RUN.json",
@@ -104,6 +106,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--vary", action="append", metavar="NAME=DIST", help=VARY_HELP)
     sw = command("sweep", commands.cmd_sweep, "run (or resume) a parameter sweep from a TOML spec",
                  parents=[jax_opts], epilog=FORMATS)
+    sw.set_defaults(every_core=True)
     sw.add_argument("spec", help="a shipped sweep by name (feedback-gains, learning-rate, "
                     "memory-rate, sensory-noise) or a TOML spec file")
     population_options(sw, "participants per point", sweep=True)

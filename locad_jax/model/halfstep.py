@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..numerics import lazy
+from ..numerics import lazy, portable
 from . import schedule as sch
 
 
@@ -129,7 +129,7 @@ def _quadrature(lo, hi, law: _Law, n: int) -> _Quad:
     half = 0.5 * (b - a)
     th = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
     w2 = law.omega_sq(th)
-    inv = 1.0 / jnp.sqrt(jnp.maximum(w2, 1e-300))
+    inv = portable.recip_sqrt(jnp.maximum(w2, 1e-300))
     total = jnp.sum(half[:, None] * w[None, :] * inv)
     return _Quad(total, th, w2, inv, a, b)
 

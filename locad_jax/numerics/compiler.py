@@ -65,6 +65,12 @@ def jit(fun=None, **kwargs):
     return _Jit(fun, kwargs)
 
 
+def core_count() -> int:
+    """The cores this process may use (its CPU affinity), at least 1."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
 def use_cpu_devices(n: int | None = None) -> None:
     """Split CPU work over ``n`` host devices (default: one per usable core), so that a
     population runs on every core (:func:`locad_jax.population.simulation.row_sharding`).
@@ -75,8 +81,7 @@ def use_cpu_devices(n: int | None = None) -> None:
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return
     if n is None:
-        affinity = getattr(os, "sched_getaffinity", None)
-        n = len(affinity(0)) if affinity else os.cpu_count() or 1
+        n = core_count()
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"devices={n!r}: must be an integer >= 1")
     try:

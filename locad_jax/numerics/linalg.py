@@ -1,64 +1,59 @@
-"""Small symmetric positive-definite solves, batched safely.
+"""The learner's small linear solves, written in XLA's own operations.
 
-The learner solves one 12 x 12 system per participant and stride. Batched
-by ``vmap`` these become one LAPACK call over the population, and jaxlib
-splits such a call over its thread pool when it is large: each part is a
-task, and the calling thread waits for them. With several host devices
-(``--xla_force_host_platform_device_count``) every pool thread can end up
-waiting so, with the tasks still queued: the run hangs (observed with 2
-devices on 2 cores at 1,024 participants). :func:`spd_solve` therefore
-splits a batched call into calls of at most :data:`CHUNK` matrices, each
-below jaxlib's threshold for splitting, and the parallelism comes from the
-devices instead. The values are those of one call (LAPACK works matrix by
-matrix).
+No LAPACK: jaxlib's LAPACK is scipy's OpenBLAS, which picks its kernels by CPU
+(Haswell, Zen, SkylakeX, ...), and their summation orders differ, so the same
+factorisation gave different last bits on different x86-64 CPUs. Written out,
+each entry is computed in one fixed order, the same on every machine.
 """
 
 import jax
 import jax.numpy as jnp
 
-#: Most matrices in one LAPACK call (jaxlib splits calls of over ~2e5 flops:
-#: 347 Cholesky factorisations of 12 x 12, 277 solves with 5 right-hand sides).
-CHUNK = 256
+from .portable import kept_sqrt
 
 
-def _chunked(fn):
-    """``fn`` of unbatched arrays, with a vmap rule that calls it on chunks of the batch."""
-    f = jax.custom_batching.custom_vmap(fn)
+def cholesky_solve(a, b):
+    """``a^-1 b`` for SPD ``a`` (n, n) and ``b`` (n, m) by Cholesky, ``a = L L^T``.
 
-    @f.def_vmap
-    def rule(axis_size, in_batched, *args):
-        args = [a if b else jnp.broadcast_to(a, (axis_size,) + a.shape)
-                for a, b in zip(args, in_batched)]
-        outs = [fn(*[a[i:i + CHUNK] for a in args]) for i in range(0, axis_size, CHUNK)]
-        return (outs[0] if len(outs) == 1 else jnp.concatenate(outs)), True
+    One loop over the pivots factors ``a`` and solves ``L y = b`` together, on
+    ``[a | b]``: pivot ``j`` scales row ``j`` by ``1 / L_jj`` (giving row ``j`` of
+    ``L^T`` and ``y_j``) and subtracts ``L_rj`` times it from each row ``r`` below. A
+    second loop solves ``L^T x = y`` from the last row up. Every entry's updates come
+    in a fixed order (pivot by pivot), whatever the batch or the machine; the
+    floating-point operations are those of an unblocked LAPACK factorisation and
+    triangular solves (``dpotf2``, ``dtrsm``), so is the error bound.
+    """
+    n = a.shape[-1]
+    rows = jnp.arange(n)
 
-    return f
+    def pivot(j, carry):
+        g, inv = carry
+        r = 1.0 / kept_sqrt(g[j, j])
+        row = g[j] * r
+        below = jnp.where(rows > j, g[:, j] * r, 0.0)
+        return (g - below[:, None] * row[None, :]).at[j].set(row), inv.at[j].set(r)
 
+    g, inv = jax.lax.fori_loop(0, n, pivot, (jnp.concatenate([a, b], axis=1),
+                                             jnp.zeros(n, a.dtype)))
 
-@_chunked
-def _factor(a):
-    """Lower Cholesky factor of SPD ``a`` (..., n, n) (of its symmetric part)."""
-    return jax.lax.linalg.cholesky(a)
+    def back(t, carry):
+        y, x = carry
+        i = n - 1 - t
+        xi = y[i] * inv[i]
+        return y - jnp.where(rows < i, g[:, i], 0.0)[:, None] * xi[None, :], x.at[i].set(xi)
 
-
-@_chunked
-def _solve(factor, b):
-    """``(L L^T)^-1 b`` for lower ``factor`` (..., n, n) and ``b`` (..., n, m)."""
-    y = jax.lax.linalg.triangular_solve(factor, b, left_side=True, lower=True)
-    return jax.lax.linalg.triangular_solve(factor, y, left_side=True, lower=True,
-                                           transpose_a=True)
+    return jax.lax.fori_loop(0, n, back, (g[:, n:], jnp.zeros_like(b)))[1]
 
 
 def spd_solve(a, b):
-    """``a^-1 b`` for symmetric positive-definite ``a`` (n, n) and ``b`` (n, m), by Cholesky.
+    """``a^-1 b`` for symmetric positive-definite ``a`` (n, n) and ``b`` (n, m)
+    (:func:`cholesky_solve`).
 
     Differentiable in both arguments (implicitly, through ``a x = b``: the
-    factorisation itself is not differentiated) and vmappable; batched, the
-    LAPACK calls hold at most :data:`CHUNK` matrices (see the module's
-    docstring).
+    factorisation itself is not differentiated) and vmappable.
     """
-    factor = _factor(jax.lax.stop_gradient(a))
-    return jax.lax.custom_linear_solve(lambda x: a @ x, b, lambda _, r: _solve(factor, r),
+    a0 = jax.lax.stop_gradient(a)
+    return jax.lax.custom_linear_solve(lambda x: a @ x, b, lambda _, r: cholesky_solve(a0, r),
                                        symmetric=True)
 
 

@@ -163,9 +163,10 @@ def fit(m: Moments, newest, n_z: int, valid=True):
     var = jnp.diagonal(m.m2)[:n_z]
     pos = var > 0
     scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+    inv = 1.0 / scale         # a product with reciprocals (numerics.portable)
     lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
-    rhs = jnp.where(valid, m.m2[:n_z, n_z:] / scale[:, None], 0.0)
-    beta = linalg.spd_solve(lhs, rhs) / scale[:, None]
+    rhs = jnp.where(valid, m.m2[:n_z, n_z:] * inv[:, None], 0.0)
+    beta = linalg.spd_solve(lhs, rhs) * inv[:, None]
     return beta, ym - zm @ beta, (newest[n_z:] - ym) - (newest[:n_z] - zm) @ beta
 
 

@@ -53,6 +53,9 @@ def test_same_seed_same_numbers_at_any_population_chunking():
     parts = [runner.run(e, 1, seed=5, n_strides=40, first=j) for j in range(3)]
     assert len(set(np.asarray(whole.params.learning_rate).tolist())) == 3
     for k in ("J", "theta_end", "p_good"):
+        # Both runs use the one 16-row block program (workflows/blocks.py), so equal bits are
+        # expected; the bound allows ~1e4 eps, far below the drift a different program's last-bit
+        # differences grow to through the learner's fits (docs/SCALING.md).
         np.testing.assert_allclose(whole.records[k],
                                    np.concatenate([p.records[k] for p in parts]), rtol=1e-12,
                                    atol=1e-14)

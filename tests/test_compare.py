@@ -65,6 +65,8 @@ def test_stretches_merge_phases_at_unchanged_speeds():
     st = compare.stretches(pr.EXPLICIT_FEEDBACK_ADAPTATION)
     assert [s.label for s in st] == ["baseline", "adaptation", "post-adaptation"]
     whole = compare.stretches(pr.CLASSIC_SPLIT_BELT)
+    # Default rtol 1e-7: the same boundaries as sums of differently split phase durations
+    # (rounding of a few-term sum, ~1e-16 relative).
     np.testing.assert_allclose([(s.t_start, s.t_end) for s in st],
                                [(s.t_start, s.t_end) for s in whole])
 
@@ -102,6 +104,8 @@ def test_compare_rows_are_the_theories_runs(short):
     res = compare.run_compare(ex.find(str(path)), ["symmetry"], 3, 0)
     row = res.table.set_index("theory").loc["symmetry"]
     for c in ("initial_transient", "final_asymmetry", "after_effect", "energy_change"):
+        # Same seed and block program, read back from a round-trip CSV (pandas writes 17
+        # digits): equal bits expected; 1e-9 is a loose bound on rounding of the window means.
         np.testing.assert_allclose(row[c], df.loc["symmetry", c], rtol=1e-9)
 
 
@@ -145,6 +149,8 @@ def test_compare_classic_split_belt_end_to_end(tmp_path):
     df = pd.read_csv(out / "compare.csv").set_index("theory")
     assert (out / "compare-classic-split-belt.png").exists()
     for t in ("energy", "energy-plus-symmetry"):
+        # The energy theories end near +0.033 (the README's run, last 50 strides); 0.01 is a
+        # third of it and clearly positive.
         assert df.loc[t, "final_asymmetry"] > 0.01
         assert df.loc[t, "energy_change"] < 0
     assert abs(df.loc["symmetry", "final_asymmetry"]) < df.loc["energy", "final_asymmetry"]

@@ -35,6 +35,8 @@ def test_exoskeleton_acts_when_selected_and_is_never_switched_on_silently():
     without = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=2))
     t_with = np.asarray(with_exo.records["step_time"])
     t_without = np.asarray(without.records["step_time"])
+    # Measured: step times 1.67-1.71 with the device, 1.84-1.85 without (a 0.13-0.17 effect);
+    # each bound lies ~0.01 outside its group, far above rounding.
     assert np.all(t_with < 1.72) and np.all(t_without > 1.83)   # assistance shortens steps
     with pytest.raises(ValueError, match=r"params exo: set .*'exo'.*devices=\(\)"):
         lj.simulate(KEY, exo, TIED, lj.Config(n_strides=2))
@@ -71,11 +73,15 @@ def test_delayed_exoskeleton_is_the_exoskeleton_at_the_phase_matched_angle():
     prev, now = jnp.asarray(0.30), jnp.asarray(0.33)
     f = delayed.stance(dev, prev, now)
     theta = jnp.linspace(-0.4, 0.4, 81)
+    # r = (theta - q s)/(w s) against (theta/s - q)/w: a few roundings of r (<= 2 where the
+    # torque is not 0), times a = 0.2: ~4e-16; 1e-15 is 2.5x that.
     np.testing.assert_allclose(f.torque(theta), exo.torque(theta * prev / now), atol=1e-15)
     # Potential is the antiderivative of the torque (trapezoid check).
     grid = jnp.linspace(0.0, 0.4, 4001)
     cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (f.torque(grid[1:]) + f.torque(grid[:-1]))
                                                     * jnp.diff(grid))])
+    # Trapezoid, h = 1e-4, exact on linear pieces: error only in the 3 cells holding a kink,
+    # <= h^2 |slope jump| / 8 each (jumps 1.8, 3.6, 1.8): <= 9e-9 in all; 1e-7 is 11x.
     np.testing.assert_allclose(f.potential(grid) - f.potential(grid[0]), cum, atol=1e-7)
     same = delayed.stance(dev, now, now)
     np.testing.assert_array_equal(same.torque(theta), exo.torque(theta))
@@ -92,8 +98,10 @@ def test_delay_device_runs_as_a_registered_device():
     # memory), so it is identical; once the step length changes, the delay shows.
     assert float(a.records["step_time"][0, 0]) == float(b.records["step_time"][0, 0])
     diff = np.abs(np.asarray(a.records["theta_end"]) - np.asarray(b.records["theta_end"]))
+    # Measured effect 3.9e-4 rad; 1e-5 is 40x below it and far above rounding.
     assert diff[1:].max() > 1e-5
     # Its state is the last step's end-of-stance angle.
+    # Default rtol 1e-7: the same number stored in the state and in the record (exact).
     np.testing.assert_allclose(float(b.carry.states["exo_delayed"]),
                                float(b.records["theta_end"][-1, 1]))
     assert not bool(b.fallen)
@@ -127,6 +135,9 @@ def test_objective_registry_matches_the_weighting():
     for name, lam in (("energy", 1.0), ("symmetry", 0.0)):
         a = lj.simulate(KEY, lj.Params(lambda_energy=lam), TIED, cfg)
         b = lj.simulate(KEY, lj.Params(), TIED, cfg.replace(objective=name))
+        # lambda 1 or 0 reduces the weighted sum to one term exactly (x 1 + 0); 6 strides are
+        # inside the learner's first window (no fit, no amplification): equal bits (measured),
+        # 1e-13 ~ 500 eps.
         np.testing.assert_allclose(a.records["J"], b.records["J"], rtol=1e-13, atol=1e-16)
 
 
@@ -154,6 +165,8 @@ def test_gains_are_a_parameter():
     pop = lj.simulate_population(keys, lj.Params(gains=np.stack([C.GAINS, 0.5 * C.GAINS])),
                                  TIED, cfg)
     one = lj.simulate(keys[1], lj.Params(gains=0.5 * C.GAINS), TIED, cfg)
+    # A row of a batch of 2 against a single run, 4 strides (no learner fit yet): rounding
+    # of the walker only (equal bits measured); 1e-12 ~ 5e3 eps is a loose bound.
     np.testing.assert_allclose(pop.records["theta_end"][1], one.records["theta_end"], rtol=1e-12)
 
 

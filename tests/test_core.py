@@ -61,6 +61,9 @@ def test_tied_default_walk_is_periodic_and_symmetric():
         s_next, outs = walk(s, t)
         thetas.append(np.asarray(outs.theta_end))
         t = outs.t_midstance[1]
+    # The release's INITIAL_STATE and DEFAULT_P are its gait only to their solver's precision:
+    # odd/even controller entries differ by up to 3.8e-7, a walk returns within 1.3e-7 and
+    # the steps' angles differ by 2.3e-7 (measured); 1e-6 is ~4x that, not rounding.
     np.testing.assert_allclose(np.asarray(s_next)[[0, 1, 4]], C.INITIAL_STATE[[0, 1, 4]], atol=1e-6)
     th = np.array(thetas)
     np.testing.assert_allclose(th[:, 0], th[:, 1], atol=1e-6)
@@ -77,7 +80,9 @@ def test_step_energy_terms_are_nonnegative_and_add_up():
         assert float(o.work_pushoff) >= 0 and float(o.work_heelstrike) >= 0
         assert float(o.swing_cost) > 0
         total = C.B_POS * o.work_pushoff + C.B_NEG * o.work_heelstrike + o.swing_cost
+        # A 4-term sum of non-negative terms in another grouping: <= 3 eps; 1e-14 is ~45 eps.
         np.testing.assert_allclose(float(o.energy), float(total), rtol=1e-14)
+        # The same T1 + T2 the step computes: equal bits expected; 1e-14 is ~45 eps.
         np.testing.assert_allclose(float(o.step_time),
                                    float(o.first_half_time + o.second_half_time), rtol=1e-14)
 
@@ -90,11 +95,14 @@ def test_physical_second_half_option_differs_only_on_split_belts():
         cfg = STEP_CFG.replace(physical_second_half=phys)
         out[phys] = [controlled_step(s, nom, jnp.asarray(5.0), False, schedule, cfg)[0]
                      for schedule in (TIED, SPLIT)]
+    # Tied belts: both options read equal belt speeds, so equal bits; 1e-14 is ~45 eps of
+    # the O(1) state entries.
     np.testing.assert_allclose(out[False][0], out[True][0], atol=1e-14)
     # Even step at t=5 on SPLIT is still tied; at 40 the belts differ.
     s40 = {phys: controlled_step(s, nom, jnp.asarray(40.0), False, SPLIT,
                                  STEP_CFG.replace(physical_second_half=phys))[0]
            for phys in (False, True)}
+    # Measured effect 0.14 (foot position); 1e-3 is 140x below it.
     assert abs(float(s40[False][2] - s40[True][2])) > 1e-3
 
 
@@ -194,6 +202,8 @@ def test_grad_through_a_step_matches_finite_difference():
     h = 1e-6
     fd = float((energy(C.DEFAULT_P[2] + h) - energy(C.DEFAULT_P[2] - h)) / (2 * h))
     assert np.isfinite(g)
+    # Central difference, h = 1e-6: rounding eps |E| / h ~ 3e-11 of g (E 0.15, g 1.08),
+    # truncation ~h^2 (1e-12); measured 4.5e-11. 1e-6 is a loose bound.
     np.testing.assert_allclose(g, fd, rtol=1e-6)
 
 
@@ -249,4 +259,6 @@ def test_grad_through_a_whole_adaptation():
     assert np.isfinite(g) and g != 0.0
     h = 1e-6
     fd = float((mean_cost(1.0 + h) - mean_cost(1.0 - h)) / (2 * h))
+    # Central difference, h = 1e-6 through 40 strides: the cost's rounding (~1e-12 relative
+    # after the learner's fits, _close above) over h gives ~1e-6; 1e-4 is 100x that.
     np.testing.assert_allclose(g, fd, rtol=1e-4)

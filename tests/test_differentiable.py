@@ -53,6 +53,8 @@ def test_switches_converge_to_exact(seed):
     errs = [np.max(np.abs(np.asarray(_switches(x, T)) - exact)) for T in TEMPS]
     assert errs[0] > 0                                                # relaxed is another model
     assert errs[2] <= errs[1] <= errs[0] and errs[2] < errs[0]
+    # At T = 1e-4 a sigmoid is off by exp(-margin / (T scale)) and the smooth clip's factor by
+    # at most T ln 2 = 7e-5 relative; 1e-3 of the outputs' scale is a loose bound on both.
     assert errs[2] < 1e-3 * np.max(np.abs(exact))
 
 
@@ -131,16 +133,20 @@ def test_half_step_jacobian_rule_equals_autodiff():
     tangent = jax.tree_util.tree_map(lambda a: jnp.asarray(rng.normal(size=np.shape(a))), x)
     _, jp = jax.jvp(plain, (x,), (tangent,))
     _, jd = jax.jvp(dense, (x,), (tangent,))
+    # Both are forward mode through the same segments; the rule sums Jacobian x tangent in
+    # another order (rounding ~ n eps of the terms); 1e-12 is ~5e3 eps, a loose bound.
     np.testing.assert_allclose(np.asarray(jd), np.asarray(jp), rtol=1e-12, atol=1e-14)
     assert np.all(np.asarray(jp) != 0.0)
     ct = jnp.asarray([1.0, -2.0, 0.5])
     gp = jax.grad(lambda z: jnp.dot(ct, plain(z)))(x)
     gd = jax.grad(lambda z: jnp.dot(ct, dense(z)))(x)
     for k in x:
+        # Same: the two transposes differ only in the order of their sums (rounding).
         np.testing.assert_allclose(np.asarray(gd[k]), np.asarray(gp[k]), rtol=1e-12, atol=1e-14)
     assert float(jnp.abs(gd["v"][2, 0])) > 0.0          # the belt speed after the change matters
     # Only the perturbed inputs count: a constant schedule has no tangent.
     g1 = jax.grad(lambda w: jnp.dot(ct, dense(dict(x, omega0=w))))(x["omega0"])
+    # Only the summation over live tangents differs: rounding, ~eps; 1e-12 is loose.
     np.testing.assert_allclose(float(g1), float(gp["omega0"]), rtol=1e-12)
 
 
@@ -163,6 +169,8 @@ def test_half_step_while_loop_equals_the_scan_and_differentiates_through_finishe
     h = 1e-6
     fd = float((t_end(args[1] + h) - t_end(args[1] - h)) / (2 * h))
     assert np.isfinite(g) and g < 0.0        # faster start, shorter half step
+    # Central difference, h = 1e-6 on a smooth half step (no event): truncation
+    # h^2 t'''/6 ~ 1e-12, rounding eps |t| / h ~ 2e-10 relative; 1e-6 is a loose bound.
     np.testing.assert_allclose(g, fd, rtol=1e-6)
 
 
@@ -247,7 +255,10 @@ def test_checkpointed_blocks_equal_plain_scan_in_reverse_mode(n, block, every):
     (v, r), g = jax.value_and_grad(blocks, has_aux=True)(a)
     np.testing.assert_array_equal(np.asarray(r.records["i"]), np.arange(0, n, every))
     np.testing.assert_array_equal(np.asarray(r.stride), np.arange(0, n, every))
+    # The same 30 or 31 squares summed in another grouping: n eps ~ 7e-15 relative.
     np.testing.assert_allclose(v, plain(a), rtol=1e-14)
+    # Same chain rule through recomputed (checkpointed) blocks: rounding of a 31-step
+    # chain of a contracting map, ~n eps; 1e-12 is a loose bound on it.
     np.testing.assert_allclose(g, jax.grad(plain)(a), rtol=1e-12)
     assert float(g) != 0.0
 
@@ -290,7 +301,10 @@ def test_forward_mode_is_the_derivative_of_a_rough_relaxed_objective(schedule):
         return (float(gf.value(x0 + h)) - float(gf.value(x0 - h))) / (2 * h)
 
     assert np.isfinite(float(v))
+    # Measured: FD at h = 1e-7 x exploration is 2.5% off the derivative (truncation on a
+    # landscape rough at 1e-7, docs/DIFFERENTIABLE.md); 0.05 is twice that, not derived.
     np.testing.assert_allclose(fd(1e-7), float(g[0]), rtol=0.05)
+    # Measured ratio 6.2e5 / 492 = 1.3e3 (docs/DIFFERENTIABLE.md); 100 is 12x below it.
     assert abs(float(g[0])) > 100 * abs(fd(1e-3))       # rough: the local slope is not the trend
 
 
@@ -302,8 +316,13 @@ def test_checkpointed_run_equals_plain_run(schedule, exact_run):
                                                                block=BLOCK))
     res = run(lj.participant_keys(5, P))
     for k in RUN_CFG.record:
+        # Another program (a checkpointed block scan) over the same strides: rounding may
+        # differ by an ulp where XLA fuses differently, and the learner's fits amplify it
+        # to ~1e-12 relative in states and controllers and ~1e-8 in memory_M
+        # (test_core._close's derivation): its bounds, 1e-9 and 1e-5.
+        loose = k == "memory_M"
         np.testing.assert_allclose(np.asarray(res.records[k]), np.asarray(exact_run.records[k]),
-                                   rtol=1e-12, atol=1e-15)
+                                   rtol=1e-5 if loose else 1e-9, atol=1e-9 if loose else 1e-12)
     np.testing.assert_array_equal(np.asarray(res.stride), np.asarray(exact_run.stride))
 
 
@@ -318,8 +337,14 @@ def test_reverse_mode_equals_forward_mode(schedule):
     rev = D.gradient_function(obj, names, mode="reverse", block=N // 3, **kw)   # no remainder
     assert rev.config.half_step_jacobian and not fwd.config.half_step_jacobian
     (vf, gf), (vr, gr) = fwd(), rev()
-    np.testing.assert_allclose(float(vr), float(vf), rtol=1e-13)
+    # The same primal strides in two programs (jacfwd; checkpointed blocks): an ulp of
+    # difference where XLA fuses differently grows through the learner's fits to ~1e-12
+    # relative (test_core._close), and p_good enters x 1e3: 1e-9 is that bound.
+    np.testing.assert_allclose(float(vr), float(vf), rtol=1e-9)
     assert np.all(np.asarray(gf) != 0.0)
+    # Same chain rule, transposed: products over 60 strides in another order; the tangents
+    # grow (rough objective, ~1e7), so rounding is eps x that growth; 1e-8 is a loose bound,
+    # an error in the transposition would be O(1).
     np.testing.assert_allclose(np.asarray(gr), np.asarray(gf), rtol=1e-8)
 
 
@@ -332,4 +357,6 @@ def test_relaxed_run_converges_to_exact(schedule, exact_run):
                                   RUN_CFG.replace(relax=1e-9))
     gap = max(float(np.max(np.abs(np.asarray(soft.records[k]) - np.asarray(exact_run.records[k]))))
               for k in RUN_CFG.record)
+    # At T = 1e-9 a switch moves only within ~1e-8 of its margin (measured gap 1.4e-17,
+    # docs/DIFFERENTIABLE.md); 1e-12 is far above it, far below a flipped decision (5e-4).
     assert gap < 1e-12

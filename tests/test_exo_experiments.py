@@ -76,6 +76,8 @@ def test_delayed_exoskeleton_delay_interpolates_between_none_and_one_step():
     exo = lj.devices.exoskeleton.triangle(lj.Exoskeleton(magnitude=0.2))
     np.testing.assert_array_equal(none.torque(theta), exo.torque(theta))
     half = delayed.stance(dev._replace(delay=0.5), prev, now)
+    # ref = 0.5 prev + 0.5 now is 0.5 (prev + now) exactly; the scale is then applied in
+    # another order, two roundings apart (2 eps = 4.4e-16); 1e-15 is ~4.5 eps.
     np.testing.assert_allclose(half.start_angle, 0.1 * now / (0.5 * (prev + now)), rtol=1e-15)
 
 
@@ -88,15 +90,19 @@ def test_frequency_exoskeleton_reads_the_delayed_step():
     for d, want in ((0.0, 0.33), (1.0, 0.31), (2.0, 0.35), (0.5, 0.32), (1.5, 0.33),
                     (3.0, 0.29), (4.0, 0.37), (3.5, 0.33)):
         got = frequency.reference_angle(dev._replace(delay=d), hist, now)
+        # A two-term interpolation against a decimal literal: ~2 eps; 1e-14 is loose.
         np.testing.assert_allclose(got, want, rtol=1e-14)
     state = frequency.FrequencyState(hist, jnp.full((4,), 1.7), jnp.asarray(5.0))
     # Peak assistance where the sensed step frequency is the target.
     th = jnp.arcsin(0.4 / (2 * 0.6))
+    # f = target up to ~2 eps, so the Gaussian's exponent is ~1e-28: exactly 1; loose bound.
     np.testing.assert_allclose(frequency.stance(dev, state, th, 6.6).magnitude, 0.1, rtol=1e-12)
     f = frequency.step_frequency(dev, now)
+    # The same Gaussian in numpy: f - 0.6 cancels 33-fold, so ~1e-15 relative; 1e-12 loose.
     np.testing.assert_allclose(frequency.stance(dev, state, now, 6.6).magnitude,
                                0.1 * np.exp(-0.5 * ((f - 0.6) / 0.05) ** 2), rtol=1e-12)
     new = frequency.update(state, now, 6.6)
+    # Default rtol 1e-7: shifted entries (exact) and 6.6 - 5.0 (one rounding, 2.8e-16).
     np.testing.assert_allclose(new.angles, [0.33, 0.31, 0.35, 0.29])
     np.testing.assert_allclose(new.durations, [1.6, 1.7, 1.7, 1.7])
     assert float(new.last_start) == 6.6
@@ -116,9 +122,11 @@ def test_frequency_exoskeleton_times_earlier_steps():
     for d, want in ((0.0, f_now), (1.0, 1 / 1.6), (2.0, 1 / 1.5), (3.0, 1 / 1.8),
                     (4.0, 1 / 2.0), (1.5, 0.5 / 1.6 + 0.5 / 1.5), (0.5, 0.5 * f_now + 0.5 / 1.6)):
         got = frequency.sensed_frequency(dev._replace(delay=d), state, now, 6.6)
+        # Reciprocals of a rounded 6.6 - 5.0, a two-term interpolation: a few eps (1e-14: 45).
         np.testing.assert_allclose(got, want, rtol=1e-14)
     # the default controller's gait before the first step: its duration at the assumed speed
     start = frequency.init(dev, jnp.full((8,), 0.3))
+    # 1 / (1 / f): two roundings, 2 eps; 1e-14 is loose.
     np.testing.assert_allclose(frequency.sensed_frequency(dev._replace(delay=1.0), start, 0.3,
                                                           0.0),
                                frequency.step_frequency(dev, 0.3), rtol=1e-14)
@@ -128,6 +136,7 @@ def test_metronome_beat_sweeps_and_is_silent_outside_its_window():
     m = lj.Params().metronome._replace(gain=0.05, start_time=10.0, end_time=110.0,
                                        center_frequency=0.6, depth=0.1, cycles=2.0)
     t = jnp.asarray([10.0, 22.5, 35.0, 47.5, 110.0])
+    # sin at multiples of pi / 2 of a rounded pi is off by ~1e-16; 1e-12 is a loose bound.
     np.testing.assert_allclose(pacing.beat_frequency(m, t)[:4], [0.6, 0.66, 0.6, 0.54],
                                atol=1e-12)
     assert list(np.asarray(pacing.beating(m, jnp.asarray([9.9, 10.0, 109.9, 110.0])))) == [
@@ -143,6 +152,9 @@ def test_walker_tracks_a_steady_metronome():
         **{"metronome.gain": 0.05, "metronome.center_frequency": beat, "metronome.depth": 0.0})
     res = lj.simulate(KEY, params, TIED, lj.Config(n_strides=60, pacing="metronome"))
     f = 1.0 / np.asarray(res.records["step_time"]).mean(axis=1)
+    # Measured: 0.5956 over the first 3 strides (0.0066 from the walker's own 0.589,
+    # docs/beyond/exo.md: the metronome acts from the first stride) and 8e-6 off the beat at
+    # the end; the bounds are 1.5x and ~1000x those, against the beat's 5% pull.
     assert abs(f[:3].mean() - 0.589) < 0.01
     assert abs(np.median(f[-15:]) / beat - 1.0) < 0.01
 
@@ -200,6 +212,8 @@ def _after_experience(run, col):
 @pytest.mark.parametrize("seed", seeds.SEEDS)
 def test_no_delay_learning_moves_toward_the_new_optimum(seed):
     run = delay_runs(seed)[0]
+    # Measured (docs/beyond/exo.md, 8 participants, seeds 0-2): +0.0087 and -0.00087;
+    # the bounds are about a third of each.
     assert _change(run, "adaptation", "step_frequency") > 0.003   # toward 0.65 from 0.586
     assert _change(run, "adaptation", "energy_rate") < -0.0003    # energy falls
 
@@ -212,6 +226,8 @@ def test_delay_degrades_or_stops_learning(seed):
     runs = delay_runs(seed)
     c = {d: _change(r, "adaptation", "step_frequency") for d, r in runs.items()}
     e = {d: _change(r, "adaptation", "energy_rate") for d, r in runs.items()}
+    # Measured: a one-step delay keeps 76% (frequency) and 75% (energy) of the change, two
+    # steps 7% and 4% (docs/beyond/exo.md); the bounds 90% and 25% lie between.
     assert c[1] < 0.9 * c[0] and e[1] > 0.9 * e[0]
     assert abs(c[2]) < 0.25 * c[0] and abs(e[2]) < 0.25 * abs(e[0])
 
@@ -224,6 +240,8 @@ def test_length_sensing_device_is_blind_to_a_one_step_delay(seed):
     c0 = _change(delay_runs(seed)[0], "adaptation", "step_frequency")
     c1 = _change(_summary("exo-delay", **{"exo_freq.sense": 0.0})[seed], "adaptation",
                  "step_frequency")
+    # Measured: length sensing at delay 1 keeps 100% (+0.00866 against +0.00868); 5% is
+    # well below the 24% the timing device loses.
     assert abs(c1 - c0) < 0.05 * c0
 
 
@@ -233,6 +251,8 @@ def test_high_noise_walker_does_not_adapt_on_first_exposure(seed):
     metronome = metronome_runs(seed)
     high = _change(metronome["high"], "adaptation", "step_frequency")
     low = _change(metronome["low"], "adaptation", "step_frequency")
+    # Measured (seed 0, docs/beyond/exo.md): low noise +0.0029, high +0.00017 (6% of low);
+    # 0.001 is a third of the low-noise change, 0.4 the issue's criterion (the docs).
     assert low > 0.001                   # spontaneous adaptation at low noise
     assert high < 0.4 * low              # little or none at high noise
 
@@ -248,6 +268,7 @@ def test_broad_experience_speeds_up_the_low_noise_learner(seed):
     low, ctl = metronome["low"], metronome["low-control"]
     f, f0 = (_change(r, "re-exposure", "step_frequency") for r in (low, ctl))
     e, e0 = (_change(r, "re-exposure", "energy_rate") for r in (low, ctl))
+    # Measured (seed 0): +0.0152 against the control's +0.0027 (5.6x); 2x is well below.
     assert f > 2 * f0 > 0 and e < e0 < 0
     end = lambda r: float(r["re-exposure"]["late"]["step_frequency"].median())  # noqa: E731
     assert end(low) > end(ctl)
@@ -262,6 +283,7 @@ def test_high_noise_after_experience_follows_the_sweep_end(seed):
     metronome = metronome_runs(seed)
     up = _after_experience(metronome["high"], "step_frequency")
     down = _after_experience(metronome["high-down"], "step_frequency")
+    # Measured (seed 0): down first +0.0145, up first -0.0064; 0.005 is a third of it.
     assert down > 0.005 and _after_experience(metronome["high-down"], "energy_rate") < 0
     assert up < 0.0
 
@@ -276,6 +298,8 @@ def test_non_learner_adapts_after_broad_experience(seed):
     on first exposure, moves toward the optimum, whichever way the sweep went."""
     metronome = metronome_runs(seed)
     for run in ("high", "high-down"):
+        # A move toward the optimum a third of the low-noise learner's first exposure (+0.0029);
+        # measured -0.0052 up first, hence the strict xfail.
         assert _after_experience(metronome[run], "step_frequency") > 0.001, run
         assert _after_experience(metronome[run], "energy_rate") < 0, run
 
@@ -289,4 +313,6 @@ def test_high_noise_after_experience_is_not_memory(seed):
     for run in ("high", "high-down"):
         with_memory = _after_experience(metronome[run], "step_frequency")
         lesioned = _after_experience(metronome[f"{run}-lesion"], "step_frequency")
+        # Measured: memory and lesion agree within 0.0005 at every noise from 0.0003 up
+        # (docs/beyond/exo.md); 0.002 is 4x that, far below the 0.0285 memory makes at low noise.
         assert abs(with_memory - lesioned) < 0.002, run

@@ -46,8 +46,10 @@ def test_experiment_config_reaches_the_simulation_and_stride_period_column():
     a = runner.run(exp, 2, n_strides=4)
     b = runner.run(exp._replace(config={"objective": "energy"}), 2, n_strides=4)
     ja, jb = a.records["J"], b.records["J"]
+    # Default allclose (rtol 1e-5): lambda 0.75 against 1 moves J by 25% of the energy term.
     assert not np.allclose(ja, jb)   # energy plus symmetry vs energy alone
     df = a.table(exp.protocol)
     expect = a.records["step_time"].sum(axis=-1).reshape(-1) * C.time_unit(exp.protocol.leg_length)
+    # Default rtol 1e-7: the same two-term sum times the time unit (rounding, ~eps).
     np.testing.assert_allclose(df["stride_period"].to_numpy(), expect)
     assert np.all((df["stride_period"] > 0.8) & (df["stride_period"] < 1.6))

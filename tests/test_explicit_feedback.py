@@ -73,6 +73,7 @@ def test_phase_labels_are_the_strides_the_module_acts_on(with_feedback):
     on = np.asarray(with_feedback.records["explicit_on"]) == 1.0
     labels = pr.phase_labels(PROTO, np.asarray(with_feedback.records["t_start"]))
     np.testing.assert_array_equal(on, labels == ex.EXPLICIT_LABEL)
+    # 10 s of feedback at ~1 s per stride: 10 strides measured; 5-15 brackets it.
     assert 5 <= on.sum() <= 15 and not on[-10:].any()
 
 
@@ -89,9 +90,12 @@ def test_learner_records_its_own_command_not_the_correction(plain, with_feedback
                                   np.asarray(plain.records["theta_end"])[:first])
     xi = np.asarray(res.records["p_try"]) - np.asarray(res.records["p_good"])
     xi0 = np.asarray(plain.records["p_try"]) - np.asarray(plain.records["p_good"])
+    # p_try - p_good recovers the same noise up to one rounding of p_try (ulp of |p| <= 0.5,
+    # 1.1e-16; measured 5e-20); the correction (0.047) is 73x the noise (6.5e-4) measured.
     np.testing.assert_allclose(xi, xi0, rtol=0, atol=1e-15)   # exploration only, no correction
     assert np.abs(corr[on]).max() > 10 * np.abs(xi[on]).max()  # the correction is not in it
     th = np.asarray(res.records["theta_end"])
+    # Measured 0.039 rad; 1e-3 is 39x below it.
     assert np.abs(th[first:] - np.asarray(plain.records["theta_end"])[first:]).max() > 1e-3
 
 
@@ -106,6 +110,7 @@ def test_correction_reduces_the_walked_asymmetry():
     a = float(state.sla_prev)
     assert a > 0 and bool(on)
     D0, D1 = 2 * np.sin(np.asarray(p_cmd)[[0, 3]])
+    # sin of an arcsin increment: a few roundings on O(0.3) angles (~5 eps); 1e-12 is loose.
     np.testing.assert_allclose([D0, D1], 2 * np.sin(th) + [0.2 * a, -0.2 * a], rtol=1e-12)
     np.testing.assert_array_equal(np.asarray(p_cmd)[[1, 2, 4, 5, 6, 7]], p[[1, 2, 4, 5, 6, 7]])
 
@@ -182,6 +187,9 @@ def test_nearer_symmetry_while_on(populations, name, seed):
     correction; progress is the next test's)."""
     s = ef.summary(populations[seed][name], populations[seed]["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
+    # Measured (16 participants, docs/beyond/explicit-feedback.md): before -2e-12 and 0 (the
+    # same strides up to rounding), first 60 s +0.028 / +0.018, window +0.012 / +0.008;
+    # bounds: 1e-3 well above rounding and ~1/3 of the effects.
     assert abs(s.loc["before (last 30 s)", "closer"]) < 1e-3   # the same up to the switch-on
     assert s.loc["on: first 60 s", "closer"] > 0.01
     assert s.loc["on: whole window", "closer"] > 0.003
@@ -229,6 +237,7 @@ def test_gain_is_lost_when_feedback_is_removed(populations, name, seed):
     and converges toward protocol 0 afterwards."""
     s = ef.summary(populations[seed][name], populations[seed]["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
+    # Measured: -0.028 / -0.037 (sign claim).
     assert s.loc["off: 30-120 s", "closer"] < 0   # none of the gain retained
     assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
     assert not populations[seed][name].fallen.any()   # all participants walk

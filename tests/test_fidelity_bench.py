@@ -34,6 +34,8 @@ def test_bench_device_and_speedup():
     assert info["device_platform"] == jax.devices()[0].platform and info["device_count"] >= 1
     assert info["dtype"] == "float64"
     # 0.62 s per stride for one participant: 1 / 0.62 participant-strides/s is x1.
+    # (1 / 0.62) x 0.62 and 1e5 x 0.62: one or two roundings (2 eps, 62000 eps = 1.4e-11);
+    # the bounds are loose.
     assert abs(bench.speedup(1 / 0.62) - 1.0) < 1e-12
     assert abs(bench.speedup(100_000) - 62_000) < 1e-6
 
@@ -71,6 +73,7 @@ def test_the_bench_measures_the_benchmark_and_the_user_path_one_after_the_other(
                         ("locad run", 2, False), ("locad sweep", cores, True)])
     for r in rows:
         assert r["participants"] == 8 and r["strides"] == 12 and r["peak_mb"] > 50
+        # Default rel 1e-6: the bench divides the same two numbers (exact).
         assert r["participant_strides_per_s"] == pytest.approx(8 * 12 / r["wall_s"])
     bench_rows = [r for r in rows if r["path"] == "simulate_population"]
     assert all(0 < r["run_s"] < r["wall_s"] for r in bench_rows)

@@ -75,6 +75,7 @@ def _write(tmp_path, text, name="exp.toml"):
 
 def test_mps_speeds_are_positive_treadmill_speeds(mps, mps_run):
     k = ex.load_toml(mps).protocol.knots()
+    # m/s to model units and back: two roundings (~2 eps); 1e-12 is loose.
     np.testing.assert_allclose(k[-1, 1:] * C.speed_unit(), [-1.4, -0.7], rtol=1e-12)
     out, text = mps_run
     rec = json.loads((out / "run.json").read_text())
@@ -141,6 +142,8 @@ def test_falls_name_phase_time_belts_and_cause(tmp_path, capsys):
     assert rec["falls"] == 2 and (out / "mps.png").exists()
     d = rec["fall_details"][0]
     assert d["phase"] in ("ramp into 'split'", "split") and "stalled" in d["cause"]
+    # The ramp and the split span 15-33 s; belt 2 stays at 1.0 m/s (default rel 1e-6: a unit
+    # round trip, ~eps) and belt 1 lies between the ramp's ends.
     assert 15.0 <= d["time_s"] <= 33.0 and d["belt_speeds_mps"][1] == pytest.approx(1.0)
     assert 1.0 < d["belt_speeds_mps"][0] <= 3.0
     assert f"fall: participant 0 at stride {d['stride']} (t = {d['time_s']:.1f} s" in cap.out
@@ -231,6 +234,7 @@ def test_sweep_measures_find_the_stretches_by_belt_speed(mps):
     by_label = sensitivity.point_measures(df)
     assert np.isnan(by_label.final_asymmetry.iloc[0])   # no phase labelled "adaptation"
     m = sensitivity.point_measures(df, exp.protocol)
+    # Default rel 1e-6: a mean of equal values (n eps).
     assert m.final_asymmetry.iloc[0] == pytest.approx(0.1)
     roles, names = sensitivity.stretch_roles(df, exp.protocol)
     assert names == {"baseline": "tied", "perturbation": "split"}
@@ -268,10 +272,12 @@ def test_starts_span_the_parameters_range():
     trs = fitting.transforms(["learning_rate", "memory_rate"])
     z0 = [np.log(1e-4), 0.0]
     pts = fitting.start_points(z0, 3, trs)
+    # exp(log 1e-4 +- log 10): rounding ~ eps |log x| ~ 2e-15 relative; 1e-12 is loose.
     np.testing.assert_allclose(np.exp(pts[:, 0]), [1e-4, 1e-5, 1e-3], rtol=1e-12)
     b = fitting.transforms(["learning_rate"], {"learning_rate": (1e-5, 1e-3)})[0]
     assert (b.kind, b.lo, b.hi) == ("logit", 1e-5, 1e-3)
     vals = [float(b.from_free(z)) for z in fitting.start_points([0.0], 5, [b])[1:, 0]]
+    # Default rtol 1e-7: a logistic transform and its inverse (a few eps).
     np.testing.assert_allclose(vals, 1e-5 + (1e-3 - 1e-5) * np.array([1, 3, 5, 7]) / 8)
     with pytest.raises(ValueError, match="bounds learning_rate=-1:1"):
         fitting.transforms(["learning_rate"], {"learning_rate": (-1, 1)})
@@ -301,6 +307,7 @@ def test_a_fit_that_did_not_converge_is_flagged_and_its_interval_unreliable(tmp_
     res = fitting.fit(df, "classic-split-belt", participants_model=1, iterations=2,
                       starts=1, bootstrap=10, start_values={"learning_rate": 3e-4})
     assert not res.converged
+    # Default rel 1e-6: a log transform and back (~eps |log x|).
     assert res.info["start_values"]["learning_rate"] == pytest.approx(3e-4)
     rec = fitting.record(res)
     assert rec["ci_reliable"] is False and "did not converge" in rec["warnings"][0]
@@ -369,6 +376,7 @@ def test_the_format_examples_load_and_run(tmp_path, capsys):
     toml = formats.EXPERIMENT_FORMAT.split("```toml\n")[1].split("```")[0]
     p = _write(tmp_path, toml, "my.toml")
     exp = ex.load_toml(p)
+    # Default rel 1e-6: m/s to model units and back (two roundings).
     assert exp.protocol.knots()[-1, 1] * C.speed_unit() == pytest.approx(-1.5)
     out = tmp_path / "o"
     assert cli.main(["run", str(p), "--participants", "2", "--strides", "3", "--out", str(out),

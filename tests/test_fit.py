@@ -94,6 +94,7 @@ def test_fitted_names_are_checked_and_mapped_to_free_space():
     trs = fitting.transforms(["learning_rate", "memory_rate", "nominal_energy"])
     assert [t.kind for t in trs] == ["log", "logit", "identity"]
     for t, x in zip(trs, (1.2e-4, 0.01, 0.3)):
+        # log/exp and logit/logistic round trips: rounding ~ eps |z| (free value z); 1e-12 loose.
         assert float(t.from_free(t.to_free(x))) == pytest.approx(x, rel=1e-12)
     with pytest.raises(ValueError, match="learnin_rate: unknown"):
         fitting.transforms(["learnin_rate"])
@@ -151,8 +152,12 @@ def observed(tmp_path_factory):
 def test_model_asymmetry_is_the_tables(observed):
     _, _, res, table = observed["classic-split-belt"]
     sla = np.asarray(fitting.model_sla(res.records)).reshape(-1)
+    # The same JAX function on the same records (eager against the table's jit; x2 is exact,
+    # nothing else fuses): equal bits expected; 1e-14 is ~45 eps.
     np.testing.assert_allclose(sla, table.step_length_asymmetry.to_numpy(), rtol=1e-14, atol=0)
     curve = np.asarray(fitting.population_curve(res.records))[:, 0]
+    # A 4-term mean summed in another order: <= 4 eps max|x| ~ 2e-16 absolute (|SLA| < 0.3);
+    # atol 1e-15 covers it where the mean cancels, rtol 1e-13 elsewhere.
     np.testing.assert_allclose(curve, table.groupby("stride").step_length_asymmetry.mean(),
                                rtol=1e-13, atol=1e-15)
 
@@ -179,6 +184,8 @@ def test_recovers_the_learning_rate_within_10_percent(lr_fit):
     lo, hi = res.ci["learning_rate"]
     print(f"learning rate: true {true:.4g}, fitted {fitted:.4g}, CI {lo:.4g}..{hi:.4g}, "
           f"participants {res.participants.learning_rate.round(7).tolist()}, {wall:.0f} s")
+    # Measured over fit seeds 1-3: +2.4%, -3.3%, -4.3% (docs/FITTING.md); 10% is ~2x the
+    # worst. The loss must at least halve from the best start: a loose progress criterion.
     assert abs(fitted / true - 1) < 0.10
     assert lo < fitted < hi                       # participants' fits differ: a real interval
     assert res.loss < 0.5 * min(res.info["group_initial_losses"])
@@ -199,6 +206,8 @@ def test_joint_fit_recovers_learning_rate_and_gain_scaling_within_25_percent(obs
     res, wall = _recover(exp, obs, list(true), start)
     print("joint:", {n: (true[n], res.values[n], res.ci[n]) for n in true}, f"{wall:.0f} s")
     for n in true:
+        # Measured over fit seeds 1-3: learning rate -0.3% to -3.7%, gain_scaling -0.4% to +0.6%
+        # (docs/FITTING.md); 25% is a loose bound, below the starts' 50% and 30% offsets.
         assert abs(res.values[n] / true[n] - 1) < 0.25, n
     assert res.loss < 0.5 * min(res.info["group_initial_losses"])
 
@@ -235,6 +244,7 @@ def test_locad_fit_writes_json_table_and_figure(lr_fit, tmp_path, capsys, monkey
     assert rec["command"][:2] == ["locad", "fit"]
     fits = pd.read_csv(out / "fits.csv")
     assert list(fits.columns) == ["participant", "learning_rate", "loss", "converged"]
+    # Written by pandas with 17 digits (round trip): equal bits expected; 1e-12 is loose.
     np.testing.assert_allclose(fits.learning_rate, res.participants.learning_rate, rtol=1e-12)
     assert 1000 < (out / "fit.png").stat().st_size < 300_000
     assert not list(out.glob(".tmp*"))
@@ -332,6 +342,7 @@ def test_wide_table_is_the_long_one(tmp_path):
                 | (long.participant == 8) & (long.stride < 11)]
     np.testing.assert_array_equal(got.stride, want.stride)
     np.testing.assert_array_equal(got.participant, want.participant)
+    # Default rtol 1e-7: the same values reshaped through a CSV (exact round trip).
     np.testing.assert_allclose(got.step_length_asymmetry, want.step_length_asymmetry)
     assert (got.condition == "2:1").all() and fitting.ROW in got
 
@@ -387,6 +398,7 @@ def test_per_leg_step_lengths_make_the_asymmetry(tmp_path):
                             "step_length_slow": "step_length_left"})
     got = fitting.load_observed(_write(tmp_path, "lr.csv", lr), fast_leg="right")
     np.testing.assert_allclose(got.step_length_asymmetry, want, rtol=1e-15)
+    # Default rtol 1e-7: the column copied through a CSV (exact).
     np.testing.assert_allclose(got.step_length_fast, df.step_length_fast)
     lr["fast_leg"] = "left"            # a column per row; the left leg fast: the sign flips
     got = fitting.load_observed(_write(tmp_path, "lc.csv", lr))
@@ -460,11 +472,14 @@ def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_
     err = {m: got[m].values["learning_rate"] / true - 1 for m in got}
     print("far start, relative error:", err, {m: round(r.info["wall_s"]) for m, r in got.items()})
     assert abs(err["gradient"]) > 1.0                 # it stays near its start
+    # Loose recovery bound: fitted alone the learning rate comes within 2-4% (docs/
+    # FITTING.md); 15% is the docs' recovery bound, far below the start's 99x error.
     assert abs(err["cmaes"]) < 0.15
     # the grid's best cell: the one nearest the truth, within half a cell (0.1 decades)
     assert abs(np.log10(1 + err["grid"])) < 0.1 + 0.02 and got["grid"].converged
     assert got["grid"].info["grid_points"] == 20
     cells = np.asarray(got["grid"].info["grid_axes"]["learning_rate"])
+    # Ratios of log-spaced cells: exp/log rounding, ~eps |log x| ~ 2e-15; 1e-9 is loose.
     np.testing.assert_allclose(cells[1:] / cells[:-1], 10 ** 0.2, rtol=1e-9)
     assert "CMA-ES" in got["cmaes"].info["method"] and got["cmaes"].iterations == 15
 
@@ -478,6 +493,7 @@ def test_energy_samples_in_one_stride_are_averaged(speed_changes, tmp_path):
     df = pd.DataFrame({"participant": 3, "time_s": ts, "energy_rate": np.arange(len(ts), dtype=float)})
     got = fitting.load_energy(_write(tmp_path, "e.csv", df), exp)
     np.testing.assert_array_equal(got.stride, np.arange(5, 17))
+    # Default rtol 1e-7: means of two small integers (exact).
     np.testing.assert_allclose(got.energy, np.arange(12) * 2 + 0.5)
     assert "energy_rate" in got and fitting.ROW in got
 
@@ -555,6 +571,7 @@ def test_theory_comparison_ranks_the_generating_theory_first(theory_data, truth,
     assert (table.held_out_mse >= table.in_sample_mse * 0.5).all()
     assert table.k.tolist() == [len(fits[t].names) + 1 for t in table.theory]
     ll = table.log_likelihood
+    # Default rtol 1e-7: the same formulas (rounding of a two-term sum).
     np.testing.assert_allclose(table.aic, 2 * table.k - 2 * ll)
     np.testing.assert_allclose(table.bic, table.k * np.log(table.n_observations) - 2 * ll)
     assert "lambda_energy" in table.columns and np.isnan(

@@ -64,6 +64,8 @@ def test_the_shipped_dataset_is_what_its_generator_simulates(tmp_path):
             if a[c].dtype.kind == "f":
                 quantum = {"step_length_left": 1e-6, "step_length_right": 1e-6,
                            "energy_percent_change": 1e-5, "time_s": 0.0}.get(c, 1e-8)
+                # One written unit may flip (docstring); 1.01 covers the binary error of a
+                # difference of two rounded decimals, 1e-12 their reading; time_s is whole seconds.
                 np.testing.assert_allclose(a[c], b[c], rtol=0, atol=1.01 * quantum + 1e-12,
                                            err_msg=f"{f}: {c}")
             else:

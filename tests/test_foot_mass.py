@@ -72,7 +72,11 @@ def test_learning_run_at_defaults_equals_the_release():
     got, plain = make.run(params), make.run(lj.Params())
     for k in make.FIELDS:
         np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
-        np.testing.assert_allclose(got[k], ref[k], rtol=1e-12, atol=1e-14, err_msg=k)
+        # Against data stored on the development machine: the event location's rounding at
+        # the belt knot, measured 2.2e-13 relative (state) and 5.4e-15 absolute; the walker
+        # falls at stride 13, before the 14-stride window fills, so no fit amplifies it.
+        # 1e-11 / 1e-13: ~50x the measured rounding, far below any change of the model.
+        np.testing.assert_allclose(got[k], ref[k], rtol=1e-11, atol=1e-13, err_msg=k)
 
 
 # --- parameters, validation, context -------------------------------------------
@@ -131,6 +135,7 @@ def test_landing_geometry():
     heavy, st1 = swing.land(st, u, jnp.asarray(0.06))
     D_cmd = 2 * np.sin(0.33)
     want = D_cmd - (1 - 0.05 / 0.06) * (0.64 + D_cmd)
+    # sin of an arcsin increment against the same formula in numpy: a few eps; 1e-12 loose.
     np.testing.assert_allclose(2 * np.sin(heavy.theta_end), want, rtol=1e-12)
     np.testing.assert_allclose(st1.D_prev, want, rtol=1e-12)
 
@@ -167,6 +172,9 @@ def test_added_mass_jumps_step_length_asymmetry_without_learning():
     before, on, after = t < 30.0, (t >= 30.0) & (t < 100.0), t >= 100.0
     assert before.sum() > 5 and on.sum() > 15 and after.sum() > 8
     # Foot 1 loaded: its (even) step is shorter at once, so (D_even - D_odd)/sum < 0.
+    # Measured: before -1.7e-4 (exploration noise), first loaded stride -0.100, loaded
+    # median -0.111 and +0.111 mirrored (0.1% apart), after 1.6e-4; the bounds are half the
+    # jump, 5% of it (50x the mirror's gap) and 6-13x the noise.
     assert abs(np.median(sla[1][before])) < 1e-3
     assert sla[1][np.argmax(on)] < -0.05, sla[1][np.argmax(on)]
     assert np.median(sla[1][on]) < -0.05
@@ -208,6 +216,10 @@ def _tables(name):
 @pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
 def test_added_mass_jumps_negative_then_adapts_toward_symmetry(name, seed):
     w = claims(name, seed)
+    # Measured (16 participants, docs/beyond/foot-mass.md): jump -0.11, late/early 0.66
+    # (energy) and 0.22 (energy + symmetry); after removal early +0.040 / +0.086, late/early
+    # 5% / 1%. Bounds: about half the jumps, 0.8 and 0.25 above the ratios; baseline 2e-3 is
+    # ~10x the exploration noise of a median.
     assert abs(w["baseline"]["late"]) < 2e-3
     a = w["adaptation"]
     assert a["first"] < -0.05 and a["early"] < -0.05, a
@@ -221,6 +233,8 @@ def test_added_mass_jumps_negative_then_adapts_toward_symmetry(name, seed):
 @pytest.mark.parametrize("name", ["foot-mass", "foot-mass-symmetry"])
 def test_removal_jumps_to_the_opposite_side_then_de_adapts(name, seed):
     w = claims(name, seed)["post-adaptation"]
+    # Measured (docs): after removal +0.042 / +0.089 first, early +0.040 / +0.086, late
+    # +0.002 / +0.001 (5% / 1% of early); the bounds are below each.
     assert w["first"] > 0.01 and w["early"] > 0.02, w
     assert abs(w["late"]) < 0.25 * w["early"], w
 
@@ -234,6 +248,8 @@ def test_a_self_consistent_landing_does_not_exist_at_the_experiments_mass():
     from locad_jax.analysis import foot_mass as fm
 
     base = fm.landing(0.0)
+    # Roots are grid points 0.005 apart (analysis/foot_mass.py): one cell plus 20%. Measured
+    # (docs): lead 0.040, 2% heavier 0.076 short, 10% heavier mismatch 0.143; bounds below.
     assert abs(base.roots[-1] - base.theta_cmd) < 0.006 and base.mismatch == 0.0
     assert 0.0 < base.lead < 0.1          # the default foot is barely ahead during the swing
     two = fm.landing(0.02)
@@ -253,5 +269,7 @@ def test_step_time_asymmetry_becomes_positive(seed):
     loaded = df[df.phase == "adaptation"]
     s = np.sort(loaded.stride.unique())
     early = loaded[loaded.stride.isin(s[5:50])].groupby("stride").median(numeric_only=True)
+    # Measured +0.03 (docs/beyond/foot-mass.md); 0.01 is a third of it. Then: default rtol,
+    # a sign flip (exact).
     assert early.step_time_asymmetry_release.median() > 0.01
     np.testing.assert_allclose(early.step_time_asymmetry, -early.step_time_asymmetry_release)

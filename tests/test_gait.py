@@ -60,14 +60,20 @@ def tied():
 @pytest.mark.slow
 def test_fixed_point_residual(tied):
     g, lin = tied
+    # Newton converges quadratically from a guess ~1e-7 away: after 6 steps the residual is
+    # the stride map's own rounding (measured 1.1e-16, here and below; bounded by hundreds of
+    # operations' eps, ~1e-14); 1e-12 is 1e3 below the converged criterion gait.TOLERANCE.
     assert bool(g.converged) and float(g.residual) < 1e-12
     # the stride map itself returns the gait (theta exactly 0 at mid-stance)
     s = gait.stride_map(g.state, P0, TIED)
     assert float(s[0]) == 0.0 and np.max(np.abs(np.asarray(s - g.state))) < 1e-12
     # the default controller's gait at the anchor speeds is the release's initial state
+    # INITIAL_STATE is the release's gait to its own solver's precision (measured 3.7e-9 in
+    # S, 1e-11 in omega); the bound is that kind of precision (27x), not rounding.
     assert np.max(np.abs(np.asarray(g.state[1:4]) - C.INITIAL_STATE[1:4])) < 1e-7
     # split belts: reached by continuation from the tied gait, S ~ -14
     gs = gait.periodic_gait(P0, SPLIT)
+    # S ~ -14 on the split (docs/DIFFERENTIABLE.md); -5 is a loose sanity bound.
     assert bool(gs.converged) and float(gs.state[3]) < -5
 
 
@@ -76,9 +82,13 @@ def test_floquet_multipliers_and_gain_scaling(tied):
     ev = np.asarray(gait.floquet_multipliers(P0, TIED))
     assert 0.0 < np.abs(ev[0]) < 1.0 and np.all(np.abs(ev) < 1.0)
     curve = np.asarray(gait.gain_scaling_curve([0.0, 0.5, 1.0, 2.0]))
+    # Exactly 1 in exact arithmetic (measured 0); the Jacobian's rounding (~1e-14) moves a
+    # simple eigenvalue as much, a defective one by its square root (1e-7): 1e-6 covers both.
     assert abs(curve[0] - 1.0) < 1e-6          # no feedback: S is neutral
     assert np.all(curve[1:] < 1.0)               # any feedback in [0.5, 2] stabilises
     assert curve[1] > curve[2] > curve[3]        # more feedback, faster decay
+    # The same Jacobian's eigenvalue by two paths (|ev| 0.876, a simple complex pair; equal
+    # bits measured): rounding of the Jacobian, ~1e-14; 1e-12 is ~100x that.
     assert abs(curve[2] - np.abs(ev[0])) < 1e-12
 
 
@@ -95,6 +105,8 @@ def test_implicit_derivative_matches_finite_differences():
         P0 + e * dp, TIED, Params()._replace(gain_scaling=jnp.asarray(1.0 + e)))[0].state
     fd = (lin(h) - lin(-h)) / (2 * h)
     err = np.max(np.abs(np.asarray(tangent - fd))) / np.max(np.abs(np.asarray(fd)))
+    # Central difference, h = 1e-5: truncation h^2 x'''/6 ~ 1e-10, rounding of the converged
+    # gait (~1e-14) / h ~ 1e-9 relative; 1e-6 is a loose bound on both (also below).
     assert err < 1e-6, err
     # the explicit eq. 7 gradient (true_gradient) against finite differences of the gait's cost
     tg = gait.true_gradient(P0, SPLIT)
@@ -107,6 +119,10 @@ def test_implicit_derivative_matches_finite_differences():
 def test_internal_model_against_true_jacobian():
     im = gait.internal_model_at_gait(jax.random.key(1), P0, (-0.5, -0.25))
     rel = lambda a, b: float(jnp.linalg.norm(a - b) / jnp.linalg.norm(b))  # noqa: E731
+    # A 30-stride least-squares fit (docs/DIFFERENTIABLE.md): B within 1% of Mp, A's first
+    # column 10-15% off (collinear regressors), eigenvalues to 3 digits; the bounds are ~5x,
+    # ~2x and 20x those. Just after the split the estimate's cosine is ~0.99
+    # (docs/beyond/gradient-quality.md); 0.9 is a loose bound.
     assert rel(im.B, im.Mp) < 0.05
     assert rel(im.A, im.Mx) < 0.25
     top = lambda M: float(np.max(np.abs(np.linalg.eigvals(np.asarray(M)))))  # noqa: E731
@@ -125,4 +141,5 @@ def test_gradient_table_estimate_points_downhill_in_adaptation():
     assert df.converged.all()
     adapt = df[df.phase == "adaptation"]
     assert len(adapt) >= 8
+    # The claim: the estimate points downhill (100% of adaptation rows, docs).
     assert adapt.cos_steady.median() > 0.0

@@ -46,6 +46,8 @@ def test_spd_solve_differentiates_like_a_linear_solve():
                       (jax.jvp(loss(linalg.spd_solve), (a, b), (a, b))[1],
                        jax.jvp(loss(jnp.linalg.solve), (a, b), (a, b))[1])):
         for x, y in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(ref)):
+            # Both backward stable on a a^T + 3 I (cond 11): n cond eps ~ 3e-14 per solve, the
+            # gradient two solves; 1e-10 is a loose bound, ~1000x that.
             np.testing.assert_allclose(x, y, rtol=1e-10)
 
 
@@ -55,7 +57,10 @@ def test_small_solve_pivots_like_lapack():
     A[:, 0, 0] = 1e-13                          # needs a row exchange
     b = rng.normal(size=(500, 4))
     x = jax.jit(jax.vmap(linalg.small_solve))(jnp.asarray(A), jnp.asarray(b))
+    # Partial pivoting like getrf: error <= c n cond eps, cond <= 1.3e3 over these 500
+    # systems: ~1e-12 relative; rtol 1e-9 is ~1000x that, atol for the small entries.
     np.testing.assert_allclose(x, np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-9, atol=1e-12)
     g = jax.grad(lambda a: jnp.sum(linalg.small_solve(a, jnp.asarray(b[0])) ** 2))(jnp.asarray(A[0]))
     g_ref = jax.grad(lambda a: jnp.sum(jnp.linalg.solve(a, jnp.asarray(b[0])) ** 2))(jnp.asarray(A[0]))
+    # The gradient of A[0] (cond 12) goes through two solves: ~1e-13; 1e-8 is loose.
     np.testing.assert_allclose(g, g_ref, rtol=1e-8)

@@ -94,12 +94,15 @@ def test_an_impulse_adds_its_speed_at_its_time(frac):
     h = halfstep.half_step(jnp.asarray(theta0), jnp.asarray(omega0), jnp.asarray(0.0),
                            jnp.asarray(theta1), 0, TIED, (_train(m, t_kick),), conf)
     t_ref, om_ref, th_kick = _reference_half_step(theta0, omega0, 0.0, theta1, t_kick, m)
+    # Both solutions agree to ~1e-10 on smooth steps (tolerances.py: the model's quadrature
+    # against DOP853 at 1e-12; RK45 here at rtol 1e-12); 1e-9 is 10x that.
     assert abs(float(h.t) - t_ref) < 1e-9
     assert abs(float(h.omega) - om_ref) < 1e-9
     # Energy integral check: the jump adds exactly m at the kick angle.
     w2 = (math.sqrt(omega0 ** 2 + 2 * (math.cos(theta0) - math.cos(th_kick))) + m) ** 2
     assert abs(float(h.omega) - math.sqrt(w2 + 2 * (math.cos(th_kick) - math.cos(theta1)))) < 1e-9
     assert float(h.t) < float(free.t) and float(h.omega) > float(free.omega)
+    # dy = v t summed over the impulse's two segments: one rounding, ~eps |v t| ~ 1e-16.
     assert abs(float(h.dy) - (-0.35) * float(h.t)) < 1e-12
 
 
@@ -114,6 +117,8 @@ def test_an_impulse_in_the_second_half_acts_on_the_new_stance_leg():
     for f in ("t_end_of_stance", "end_omega", "work_pushoff", "work_heelstrike"):
         assert float(getattr(o1, f)) == float(getattr(o0, f))
     assert float(o1.t_midstance) < float(o0.t_midstance)
+    # The energy integral conserves (w + m)^2 - w^2 and the speed falls toward mid-stance, so
+    # the 0.03 kick raises it by at least 0.03; 0.02 is below that.
     assert float(s1[1]) > float(s0[1]) + 0.02
 
 
@@ -143,6 +148,7 @@ def test_impulse_phase_measure():
     """(t_imp - t_HS) / T_stride for the impulse within half a stride; NaN if none."""
     dev = PeriodicExoskeleton(magnitude=0.03, period=4.0, phase=0.25, start_time=10.0)  # 11, 15, ..
     ph = lambda t_hs, T: float(periodic.impulse_phase(dev, jnp.asarray(t_hs), jnp.asarray(T)))  # noqa: E731
+    # Default rel 1e-6: a difference of small integers over 3.6 (one or two roundings).
     assert ph(14.0, 3.6) == pytest.approx(1.0 / 3.6)
     assert ph(16.0, 3.6) == pytest.approx(-1.0 / 3.6)
     assert ph(13.0, 4.0) == -0.5                           # [-0.5, 0.5): 11 in, 15 out
@@ -155,13 +161,17 @@ def test_impulse_phase_measure():
 def test_phase_input_is_smooth_periodic_and_linear_near_zero():
     e = jnp.asarray([-0.5, -0.01, 0.0, 0.01, 0.5, 0.99])
     f = np.asarray(periodic.phase_input(e))
+    # sin(pi) of a rounded pi is 1.2e-16; over 4 pi and times (1 + cos) <= 2: ~2e-17.
     assert f[2] == 0.0 and abs(f[0]) < 1e-15 and abs(f[4]) < 1e-15
+    # f(e) = e (1 - (2 pi e)^2 / 2 + ...): 2e-3 relative at e = 0.01 is 3x the cubic term.
     assert f[3] == pytest.approx(0.01, rel=2e-3) and f[1] == pytest.approx(-0.01, rel=2e-3)
+    # Default rel 1e-6: 2 pi 0.99 against -2 pi 0.01 (rounding ~1e-15 of a 0.06 sine).
     assert f[5] == pytest.approx(f[1])
     dev = PeriodicExoskeleton(magnitude=0.03, period=4.0, phase_gain=np.array([0.5, -0.2]),
                               nominal_lead=1.0)
     # Next impulse at 4.0 seen from t = 2.9: e = (4 - 2.9 - 1) / 4 = 0.025.
     u = np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), True))
+    # Default rtol 1e-7: the same formula (e = 0.025 from a few roundings of 4 - 2.9 - 1).
     np.testing.assert_allclose(u, np.array([0.5, -0.2]) * float(periodic.phase_input(0.025)))
     assert not np.any(np.asarray(periodic.feedback(dev, (), jnp.asarray(2.9), False)))
     # Before the first impulse (at start_time + phase * period) the phase is not sensed.
@@ -232,6 +242,7 @@ def test_learner_state_holds_the_phase_and_its_controls_the_lead_tried():
     c0 = PeriodicExoskeleton().nominal_lead / 10.0
     assert np.all(rows[:, 4 + 1 + 8] != c0)                       # explored (zero draws: no)
     lead = np.asarray(res.records["impulse_lead"])
+    # c0 lead_unit / period: two roundings of a 0.28 value, ~6e-17; 1e-15 is loose.
     assert lead[29] == pytest.approx(c0 * 10.0 / 3.53, abs=1e-15)  # no step before a full window
     assert np.any(lead[31:] != lead[30])                          # the learner's steps move it
 
@@ -299,6 +310,10 @@ def _natural_period_error(run):
 def _check_entrains(run):
     assert not run["fallen"].any()
     # Initial phases (of the three seeds' participants) spread over the cycle.
+    # 30 uniform phases: P(range < 0.7) = 3e-4. Measured (16 participants, docs/beyond/
+    # periodic-exo.md): natural period 4.4% / 3.8% off (bound 3%), then within 3.1e-4 of the
+    # impulse period (0.5% each, 0.2% median), concentration >= 0.996 (0.9), |phase| <= 0.09
+    # (0.15); 0.5% and 0.9 are the docs' criteria for entrained.
     assert np.ptp(run["phase0"]) > 0.7
     assert _natural_period_error(run) > 0.03
     err = _period_error(run)
@@ -362,6 +377,7 @@ def test_phase_converges_near_heel_strike_from_a_nominal_lead_off_it(name, seed)
     ph, lead = _learned_lead_runs(name)[seed]
     assert np.all(np.isfinite(lead[-1]))
     z = np.nanmean(np.exp(2j * np.pi * ph[-WINDOW:]), axis=0)
+    # The docs' criteria: concentration > 0.9 (entrained), within 0.1 of heel strike.
     assert np.all(np.abs(z) > 0.9)                              # locked ...
     assert np.all(np.abs(np.angle(z) / (2 * np.pi)) < 0.1)      # ... near heel strike
 

@@ -122,6 +122,7 @@ def test_summary_and_figure_show_falls_and_keep_every_panel(short, monkeypatch):
     assert len(ax) == 4 and "walking" in ax[3].get_ylabel()
     belt = [ln.get_ydata() for ln in ax[0].get_lines()]
     assert len(belt) == 2 and all(np.isfinite(y).all() and len(y) == 80 for y in belt)
+    # Default allclose (rtol 1e-5): the same unit conversion, rounding only.
     assert np.allclose(belt[0][:5], 0.375 * np.sqrt(9.81 * 0.95))   # m/s, positive
     assert "(m/s)" in ax[0].get_ylabel()
     assert "(fast - slow)/(fast + slow)" in ax[1].get_ylabel()

@@ -36,10 +36,12 @@ def test_penalty_is_the_clipped_power_of_the_height_margin():
     p = fr.FallRiskParams()
     th = jnp.array([np.arccos(0.96), np.arccos(0.93)])        # above h_safe, between
     want = np.mean([0.0, ((0.95 - 0.93) / 0.05) ** 2, ((0.95 - 0.93) / 0.05) ** 2])
+    # cos(arccos h) then 0.95 - h cancels ~50-fold and is squared: ~100 eps; 1e-12 is loose.
     np.testing.assert_allclose(float(fr.margin_penalty(th, p)), want, rtol=1e-12)
     low = jnp.array([np.arccos(0.85), np.arccos(0.85)])       # below h_ground: clipped at 1
     assert float(fr.margin_penalty(low, p)) == 1.0
     flat = p._replace(h_ground=0.95)                           # zero width: eps keeps it finite
+    # Default rel 1e-6: the mean of 0, 1, 1 (the clipped margins), exact up to one rounding.
     assert float(fr.margin_penalty(th, flat)) == pytest.approx(2 / 3)
 
 
@@ -47,7 +49,9 @@ def test_capture_points_take_each_segment_at_its_half_steps_ends():
     th, end, mid = jnp.array([0.3, 0.32]), jnp.array([0.5, 0.55]), jnp.array([0.36, 0.34])
     x = np.asarray(fr.capture_points(th, end, mid))
     e = np.sin([0.3, 0.32]) + np.array([0.5, 0.55]) * np.cos([0.3, 0.32])
-    np.testing.assert_allclose(x, [e[0], max(0.36, e[1]), 0.34], rtol=1e-15)
+    # numpy's and XLA's sin/cos may each differ by a few ulp (numpy has its own vectorised
+    # float64 sin/cos on some CPUs): a few eps on each of two terms; 1e-14 is ~45 eps.
+    np.testing.assert_allclose(x, [e[0], max(0.36, e[1]), 0.34], rtol=1e-14)
 
 
 def test_zero_weight_leaves_every_record_of_the_release_bitwise():
@@ -69,11 +73,14 @@ def test_the_cost_adds_w_times_the_penalty():
     j = _run(n=2, config={"objective": "fall_risk"}, **quiet, **{"fall_risk.weight": 10.0}).records
     phi = float(np.asarray(j["fall_risk_penalty"])[0, 0])
     assert phi > 0
+    # Stride 0 walks the same controller: J0 + w Phi formed once in the model (perhaps fused)
+    # and once here, one or two roundings apart; 1e-13 is ~500 eps.
     np.testing.assert_allclose(float(np.asarray(j["J"])[0, 0]),
                                float(np.asarray(j0["J"])[0, 0]) + 10.0 * phi, rtol=1e-13)
     s = _run(n=2, config={"objective": "fall_risk"}, **quiet,
              **{"fall_risk.weight": 10.0, "fall_risk.energy_scaled": 1.0}).records
     f = float(np.asarray(s["f_energy"])[0, 0])
+    # As above, with one more product (w Phi f): a few roundings; 1e-13 is loose.
     np.testing.assert_allclose(float(np.asarray(s["J"])[0, 0]),
                                float(np.asarray(j0["J"])[0, 0]) + 10.0 * phi * f, rtol=1e-13)
 
@@ -106,6 +113,7 @@ def test_safety_experiments_state_the_follow_ups_protocol_and_settings(d):
     e = experiments.get(f"safety-split-{d:.1f}")
     k = e.protocol.knots()                    # (t, v1, v2), non-dimensional
     T = np.sqrt(1.0 / 9.81)                   # their time unit, sqrt(1 m / g), in s
+    # The knots are the stated seconds over sqrt(1 m / g): two roundings; 1e-3 is loose.
     np.testing.assert_allclose(k[:, 0] * T, [0, 60, 85, 2760], rtol=1e-3)
     np.testing.assert_allclose(k[0, 1:], [-0.5, -0.5])
     np.testing.assert_allclose(k[-1, 1:], [-0.5 * (1 + d / 2), -0.5 * (1 - d / 2)])
@@ -184,6 +192,8 @@ def test_the_shipped_fall_risk_grid_is_the_follow_ups():
 
     spec = sweep.load_spec(sweeps.path("fall-risk-grid"))
     g = spec["grid"]
+    # The shipped grid prints 10 significant digits: <= 5e-11 relative (or absolute, for
+    # lambda <= 1); 1e-9 is 20x that.
     np.testing.assert_allclose(g["learning_rate"], np.linspace(0.005, 0.05, 20), rtol=1e-9)
     np.testing.assert_allclose(g["lambda_energy"], np.linspace(0, 1, 20), atol=1e-9)
     assert g["experiment"] == [f"safety-split-{d:.1f}" for d in catalogue.SAFETY_SPEED_DIFFERENCES]
@@ -217,6 +227,8 @@ def test_a_summary_sweep_over_experiments_is_each_experiments_own_run(tmp_path):
             "participant")
         ok = ~got.fallen.to_numpy()
         walked += ok.sum()
+        # Belt speed: the protocol's product, one rounding; the asymmetry: the same block program
+        # per row, its 20-stride mean summed in another order (~20 eps); 1e-12 is loose.
         np.testing.assert_allclose(got.v_belt1.to_numpy()[ok], -0.5 * (1 + d / 2), rtol=1e-12)
         np.testing.assert_allclose(got.step_length_asymmetry.to_numpy()[ok],
                                    want.to_numpy()[ok], rtol=1e-12)

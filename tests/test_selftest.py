@@ -14,6 +14,8 @@ def test_differences_are_bitwise_per_column():
     assert selftest.differences(same, ref) == []
     off = {"e": {"a": np.array([[1.0, np.nan]]), "b": np.array([[2.0, 3.0 + 3e-12]])}}
     (name, col, d, rel), = selftest.differences(off, ref)
+    # 3 + 3e-12 rounds to a multiple of ulp(3) = 4.4e-16, so d is 3e-12 to 7.4e-5
+    # relative; rel 1e-3 covers that representation error.
     assert (name, col) == ("e", "b") and d == pytest.approx(3e-12, rel=1e-3)
     assert rel == pytest.approx(1e-12, rel=1e-3)
 

@@ -34,6 +34,8 @@ def test_chunk_size_does_not_change_numbers_and_resume_loses_nothing(spec, tmp_p
                            tmp_path / "b"))
     assert len(a) == 2 * 3 * 40
     assert set(a.columns) >= {"point", "learning_rate", "participant", "stride", "cost"}
+    # Chunks of 6 and 4 rows all run as 16-row blocks (workflows/blocks.py): the same
+    # program per row, so equal bits are expected; 1e-12 is a loose bound on rounding.
     pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-12)
     # Interrupt after the first chunk, then resume.
     real = runner.run_population
@@ -55,6 +57,7 @@ def test_chunk_size_does_not_change_numbers_and_resume_loses_nothing(spec, tmp_p
     monkeypatch.setattr(runner, "run_population", real)
     sweep.run_sweep(spec, tmp_path / "c", False, chunk_rows=2)
     c = _sorted(sweep.load(tmp_path / "c"))
+    # Chunks of 2 rows: the same 16-row block program (as above).
     pd.testing.assert_frame_equal(a, c, check_exact=False, rtol=1e-12)
     # Participant j shares its noise across points: before the learner's first fit
     # (stride 30) the two learning rates give identical strides, then they differ.

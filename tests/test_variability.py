@@ -31,6 +31,7 @@ def test_parse_forms():
     assert (d.kind, d.scale, d.text) == ("lognormal", 0.25, "lognormal:0.25")
     assert va.parse("learning_rate", 0.25) == d._replace(text="lognormal:0.25")
     n = va.parse("nominal_energy", "normal:10%")
+    # Default rel 1e-6: "10%" parsed as 10 / 100 (one rounding).
     assert n.kind == "normal" and n.relative and n.scale == pytest.approx(0.1)
     t = va.parse("memory_rate", "truncnormal:0.005:0:0.05")
     assert (t.scale, t.lo, t.hi, t.relative) == (0.005, 0.0, 0.05, False)
@@ -93,6 +94,7 @@ def test_truncnormal_truncates_to_the_range_and_normal_is_fine_unbounded():
     e = d["nominal_energy"]
     nominal = float(flat_params(ex.get("classic-split-belt").params())["nominal_energy"])
     assert abs(e.mean() - nominal) < 4 * 0.01 / math.sqrt(2000)
+    # 2000 draws: the SD's relative standard error is 1/sqrt(2 N) = 0.016; 0.08 is 5 SE.
     assert e.std(ddof=1) == pytest.approx(0.01, rel=0.08)
 
 
@@ -104,6 +106,10 @@ def test_draw_statistics_match_the_distributions():
         "memory_rate": "uniform:0.005:0.02"})
     d = _draws(exp, 4000)
     lr = d["learning_rate"]
+    # Monte-Carlo bounds, N = 4000, in standard errors: lognormal mean (SE 0.25/sqrt(N) =
+    # 0.004) 6 SE; CV (SE ~0.014, kurtosis 4.1) 4 SE; median (SE 1.25 s/sqrt(N) = 0.005) 6 SE;
+    # log SD (SE 0.011) 4.5 SE; truncated-normal mean (SE 0.0035) 5.7 SE; uniform mean (SE
+    # 0.0055) 3.7 SE and SD (SE 0.007) 7 SE; correlations (SE 1/sqrt(N) = 0.016) 3.8 SE.
     assert lr.mean() == pytest.approx(1.2e-4, rel=0.025)            # mean at the nominal
     assert lr.std(ddof=1) / lr.mean() == pytest.approx(0.25, rel=0.06)
     assert np.median(lr) == pytest.approx(1.2e-4 / math.sqrt(1 + 0.25 ** 2), rel=0.03)
@@ -164,6 +170,7 @@ def test_distribution_is_centred_on_the_overridden_value():
     exp = ex.get("classic-split-belt").with_vary({"learning_rate": "lognormal:0.25"})
     a = _draws(exp, 6)["learning_rate"]
     b = _draws(exp, 6, learning_rate=2.4e-4)["learning_rate"]
+    # 2.4e-4 is 2 x 1.2e-4 to the bit (doubling is exact): one rounding apart at most.
     np.testing.assert_allclose(b, 2 * a, rtol=1e-15)
 
 

@@ -35,7 +35,7 @@ def test_exoskeleton_acts_when_selected_and_is_never_switched_on_silently():
     without = lj.simulate(KEY, lj.Params(), TIED, lj.Config(n_strides=2))
     t_with = np.asarray(with_exo.records["step_time"])
     t_without = np.asarray(without.records["step_time"])
-    # Measured: step times 1.67-1.71 with the device, 1.84-1.85 without (a 0.13-0.17 effect);
+    # Here: step times 1.67-1.71 with the device, 1.84-1.85 without (a 0.13-0.17 effect);
     # each bound lies ~0.01 outside its group, far above rounding.
     assert np.all(t_with < 1.72) and np.all(t_without > 1.83)   # assistance shortens steps
     with pytest.raises(ValueError, match=r"params exo: set .*'exo'.*devices=\(\)"):

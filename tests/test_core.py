@@ -203,7 +203,7 @@ def test_grad_through_a_step_matches_finite_difference():
     fd = float((energy(C.DEFAULT_P[2] + h) - energy(C.DEFAULT_P[2] - h)) / (2 * h))
     assert np.isfinite(g)
     # Central difference, h = 1e-6: rounding eps |E| / h ~ 3e-11 of g (E 0.15, g 1.08),
-    # truncation ~h^2 (1e-12); measured 4.5e-11. 1e-6 is a loose bound.
+    # truncation ~h^2 (1e-12); here 4.5e-11. 1e-6 is a loose bound.
     np.testing.assert_allclose(g, fd, rtol=1e-6)
 
 

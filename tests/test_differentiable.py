@@ -301,7 +301,7 @@ def test_forward_mode_is_the_derivative_of_a_rough_relaxed_objective(schedule):
         return (float(gf.value(x0 + h)) - float(gf.value(x0 - h))) / (2 * h)
 
     assert np.isfinite(float(v))
-    # Measured: FD at h = 1e-7 x exploration is 2.5% off the derivative (truncation on a
+    # Here: FD at h = 1e-7 x exploration is 2.5% off the derivative (truncation on a
     # landscape rough at 1e-7, docs/DIFFERENTIABLE.md); 0.05 is twice that, not derived.
     np.testing.assert_allclose(fd(1e-7), float(g[0]), rtol=0.05)
     # Measured ratio 6.2e5 / 492 = 1.3e3 (docs/DIFFERENTIABLE.md); 100 is 12x below it.

@@ -152,7 +152,7 @@ def test_walker_tracks_a_steady_metronome():
         **{"metronome.gain": 0.05, "metronome.center_frequency": beat, "metronome.depth": 0.0})
     res = lj.simulate(KEY, params, TIED, lj.Config(n_strides=60, pacing="metronome"))
     f = 1.0 / np.asarray(res.records["step_time"]).mean(axis=1)
-    # Measured: 0.5956 over the first 3 strides (0.0066 from the walker's own 0.589,
+    # Here: 0.5956 over the first 3 strides (0.0066 from the walker's own 0.589,
     # docs/beyond/exo.md: the metronome acts from the first stride) and 8e-6 off the beat at
     # the end; the bounds are 1.5x and ~1000x those, against the beat's 5% pull.
     assert abs(f[:3].mean() - 0.589) < 0.01
@@ -226,7 +226,7 @@ def test_delay_degrades_or_stops_learning(seed):
     runs = delay_runs(seed)
     c = {d: _change(r, "adaptation", "step_frequency") for d, r in runs.items()}
     e = {d: _change(r, "adaptation", "energy_rate") for d, r in runs.items()}
-    # Measured: a one-step delay keeps 76% (frequency) and 75% (energy) of the change, two
+    # Here: a one-step delay keeps 76% (frequency) and 75% (energy) of the change, two
     # steps 7% and 4% (docs/beyond/exo.md); the bounds 90% and 25% lie between.
     assert c[1] < 0.9 * c[0] and e[1] > 0.9 * e[0]
     assert abs(c[2]) < 0.25 * c[0] and abs(e[2]) < 0.25 * abs(e[0])
@@ -240,7 +240,7 @@ def test_length_sensing_device_is_blind_to_a_one_step_delay(seed):
     c0 = _change(delay_runs(seed)[0], "adaptation", "step_frequency")
     c1 = _change(_summary("exo-delay", **{"exo_freq.sense": 0.0})[seed], "adaptation",
                  "step_frequency")
-    # Measured: length sensing at delay 1 keeps 100% (+0.00866 against +0.00868); 5% is
+    # Here: length sensing at delay 1 keeps 100% (+0.00866 against +0.00868); 5% is
     # well below the 24% the timing device loses.
     assert abs(c1 - c0) < 0.05 * c0
 
@@ -313,6 +313,6 @@ def test_high_noise_after_experience_is_not_memory(seed):
     for run in ("high", "high-down"):
         with_memory = _after_experience(metronome[run], "step_frequency")
         lesioned = _after_experience(metronome[f"{run}-lesion"], "step_frequency")
-        # Measured: memory and lesion agree within 0.0005 at every noise from 0.0003 up
+        # Here: memory and lesion agree within 0.0005 at every noise from 0.0003 up
         # (docs/beyond/exo.md); 0.002 is 4x that, far below the 0.0285 memory makes at low noise.
         assert abs(with_memory - lesioned) < 0.002, run

@@ -91,11 +91,11 @@ def test_learner_records_its_own_command_not_the_correction(plain, with_feedback
     xi = np.asarray(res.records["p_try"]) - np.asarray(res.records["p_good"])
     xi0 = np.asarray(plain.records["p_try"]) - np.asarray(plain.records["p_good"])
     # p_try - p_good recovers the same noise up to one rounding of p_try (ulp of |p| <= 0.5,
-    # 1.1e-16; measured 5e-20); the correction (0.047) is 73x the noise (6.5e-4) measured.
+    # 1.1e-16; here 5e-20); the correction (0.047) is 73x the noise (6.5e-4) measured.
     np.testing.assert_allclose(xi, xi0, rtol=0, atol=1e-15)   # exploration only, no correction
     assert np.abs(corr[on]).max() > 10 * np.abs(xi[on]).max()  # the correction is not in it
     th = np.asarray(res.records["theta_end"])
-    # Measured 0.039 rad; 1e-3 is 39x below it.
+    # Here: 0.039 rad; 1e-3 is 39x below it.
     assert np.abs(th[first:] - np.asarray(plain.records["theta_end"])[first:]).max() > 1e-3
 
 
@@ -237,7 +237,7 @@ def test_gain_is_lost_when_feedback_is_removed(populations, name, seed):
     and converges toward protocol 0 afterwards."""
     s = ef.summary(populations[seed][name], populations[seed]["explicit-feedback-0"],
                    ex.get(name).protocol).set_index("stretch")
-    # Measured: -0.028 / -0.037 (sign claim).
+    # Here: -0.028 / -0.037 (sign claim).
     assert s.loc["off: 30-120 s", "closer"] < 0   # none of the gain retained
     assert abs(s.loc["off: 120-300 s", "closer"]) < abs(s.loc["off: first 30 s", "closer"])
     assert not populations[seed][name].fallen.any()   # all participants walk

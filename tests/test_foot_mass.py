@@ -73,7 +73,7 @@ def test_learning_run_at_defaults_equals_the_release():
     for k in make.FIELDS:
         np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
         # Against data stored on the development machine: the event location's rounding at
-        # the belt knot, measured 2.2e-13 relative (state) and 5.4e-15 absolute; the walker
+        # the belt knot, here 2.2e-13 relative (state) and 5.4e-15 absolute; the walker
         # falls at stride 13, before the 14-stride window fills, so no fit amplifies it.
         # 1e-11 / 1e-13: ~50x the measured rounding, far below any change of the model.
         np.testing.assert_allclose(got[k], ref[k], rtol=1e-11, atol=1e-13, err_msg=k)
@@ -172,7 +172,7 @@ def test_added_mass_jumps_step_length_asymmetry_without_learning():
     before, on, after = t < 30.0, (t >= 30.0) & (t < 100.0), t >= 100.0
     assert before.sum() > 5 and on.sum() > 15 and after.sum() > 8
     # Foot 1 loaded: its (even) step is shorter at once, so (D_even - D_odd)/sum < 0.
-    # Measured: before -1.7e-4 (exploration noise), first loaded stride -0.100, loaded
+    # Here: before -1.7e-4 (exploration noise), first loaded stride -0.100, loaded
     # median -0.111 and +0.111 mirrored (0.1% apart), after 1.6e-4; the bounds are half the
     # jump, 5% of it (50x the mirror's gap) and 6-13x the noise.
     assert abs(np.median(sla[1][before])) < 1e-3

@@ -61,14 +61,14 @@ def tied():
 def test_fixed_point_residual(tied):
     g, lin = tied
     # Newton converges quadratically from a guess ~1e-7 away: after 6 steps the residual is
-    # the stride map's own rounding (measured 1.1e-16, here and below; bounded by hundreds of
+    # the stride map's own rounding (here 1.1e-16, here and below; bounded by hundreds of
     # operations' eps, ~1e-14); 1e-12 is 1e3 below the converged criterion gait.TOLERANCE.
     assert bool(g.converged) and float(g.residual) < 1e-12
     # the stride map itself returns the gait (theta exactly 0 at mid-stance)
     s = gait.stride_map(g.state, P0, TIED)
     assert float(s[0]) == 0.0 and np.max(np.abs(np.asarray(s - g.state))) < 1e-12
     # the default controller's gait at the anchor speeds is the release's initial state
-    # INITIAL_STATE is the release's gait to its own solver's precision (measured 3.7e-9 in
+    # INITIAL_STATE is the release's gait to its own solver's precision (here 3.7e-9 in
     # S, 1e-11 in omega); the bound is that kind of precision (27x), not rounding.
     assert np.max(np.abs(np.asarray(g.state[1:4]) - C.INITIAL_STATE[1:4])) < 1e-7
     # split belts: reached by continuation from the tied gait, S ~ -14
@@ -82,7 +82,7 @@ def test_floquet_multipliers_and_gain_scaling(tied):
     ev = np.asarray(gait.floquet_multipliers(P0, TIED))
     assert 0.0 < np.abs(ev[0]) < 1.0 and np.all(np.abs(ev) < 1.0)
     curve = np.asarray(gait.gain_scaling_curve([0.0, 0.5, 1.0, 2.0]))
-    # Exactly 1 in exact arithmetic (measured 0); the Jacobian's rounding (~1e-14) moves a
+    # Exactly 1 in exact arithmetic (here 0); the Jacobian's rounding (~1e-14) moves a
     # simple eigenvalue as much, a defective one by its square root (1e-7): 1e-6 covers both.
     assert abs(curve[0] - 1.0) < 1e-6          # no feedback: S is neutral
     assert np.all(curve[1:] < 1.0)               # any feedback in [0.5, 2] stabilises

@@ -40,7 +40,7 @@ def test_sliding_moments_stay_the_direct_ones_over_ten_thousand_strides():
     _, (err, mean_err) = jax.lax.scan(body, (ring, learner.moments(ring), 0), jnp.asarray(rows))
     err, mean_err = np.asarray(err)[W:], np.asarray(mean_err)[W:]
     print(f"max relative error of m2: {err.max():.1e}, of the mean: {mean_err.max():.1e}")
-    # Measured 2.0e-12 and 1.5e-15: up to 30 slides of rounding eps x the rows' offset
+    # Here: 2.0e-12 and 1.5e-15: up to 30 slides of rounding eps x the rows' offset
     # times their change, between refreshes; the bounds are 5x and 7x that.
     assert err.max() < 1e-11
     assert mean_err.max() < 1e-14
@@ -87,7 +87,7 @@ def test_sliding_fit_equals_the_direct_fit_through_the_split(snapshots):
     size = jnp.linalg.norm(g_direct, axis=1)
     rel = jnp.linalg.norm(g_slide - g_direct, axis=1) / size
     print(f"|g| up to {float(jnp.max(size)):.0f}; m2 error {float(jnp.max(m2_err)):.1e}, gradient {float(jnp.max(rel)):.1e} (relative)")
-    # Measured: |g| up to 826; m2 2.9e-14 off (1e-12: 34x); the fit amplifies it by cond^2
+    # Here: |g| up to 826; m2 2.9e-14 off (1e-12: 34x); the fit amplifies it by cond^2
     # to 4.4e-8 of |g| (1e-6: 23x). The run's own g is the same fit in another program:
     # 1.1e-13 of max |g| measured; 1e-9 is 1e4 above that, below the cond^2 eps ~1e-8
     # worst case of the fit (learner.fit).

@@ -52,7 +52,7 @@ def test_classic_split_belt(seed):
 
 def test_pure_symmetry_converges_to_zero(seed):
     adapt = phase("classic-split-belt-pure-symmetry", "adaptation", seed)
-    # Measured: transient -0.158, plateau |.| <= 1.5e-4; 0.005 is ~30x above it.
+    # Here: transient -0.158, plateau |.| <= 1.5e-4; 0.005 is ~30x above it.
     assert np.all(am.initial_transient(adapt) < -0.12)
     assert np.all(np.abs(am.plateau(adapt)) < 0.005)
 
@@ -61,7 +61,7 @@ def test_no_learning_no_slow_change(seed):
     adapt = phase("no-learning-no-memory", "adaptation", seed)
     post = phase("no-learning-no-memory", "post-adaptation", seed)
     # After the controller's fast transient (first 20 strides) nothing changes slowly.
-    # Measured: drift <= 4.1e-4 (7x below), post transient |.| <= 3.2e-3 (3x below 0.01).
+    # Here: drift <= 4.1e-4 (7x below), post transient |.| <= 3.2e-3 (3x below 0.01).
     assert np.all(np.abs(am.plateau(adapt) - adapt[:, 20:40].mean(axis=1)) < 0.003)
     assert np.all(np.abs(am.initial_transient(post)) < 0.01)      # no after-effect
 
@@ -76,7 +76,7 @@ def test_tied_speed_changes_fast_frequency_change(name, seed):
         # Within a few strides the frequency has made most of its change (the controller).
         fast = f[:, 3:8].mean(axis=1) - f0
         total = am.plateau(f, 20) - f0
-        # Measured: fast changes >= 0.123 Hz (4x the bound), >= 0.945 of the total (0.8).
+        # Here: fast changes >= 0.123 Hz (4x the bound), >= 0.945 of the total (0.8).
         assert np.all(sign * fast > 0.03), label
         assert np.all(np.abs(fast) > 0.8 * np.abs(total)), label
 
@@ -91,7 +91,7 @@ def test_exoskeleton_assistance_versus_resistance(seed):
         out[name] = pre, end
     (pp, pe), (np_, ne) = out["exo-positive"], out["exo-negative"]
     # Opposite changes of stride frequency once adapted.
-    # Measured: -0.029 / +0.037 Hz (3x the bounds); energy x0.80 / x1.46 (bounds 0.9, 1.2).
+    # Here: -0.029 / +0.037 Hz (3x the bounds); energy x0.80 / x1.46 (bounds 0.9, 1.2).
     assert pe.stride_frequency_hz < pp.stride_frequency_hz - 0.01
     assert ne.stride_frequency_hz > np_.stride_frequency_hz + 0.01
     # Assistance lowers energy below baseline and resistance raises it. (Over the
@@ -104,6 +104,6 @@ def test_exoskeleton_assistance_versus_resistance(seed):
 def test_larger_split_larger_transient_more_positive_asymmetry(seed):
     large = phase("leech-large", "adaptation 1", seed)
     small = phase("leech-small", "adaptation 1", seed)
-    # Measured: transients 0.074 apart (bound 0.05), plateaus >= 0.019 apart (bound 0.01).
+    # Here: transients 0.074 apart (bound 0.05), plateaus >= 0.019 apart (bound 0.01).
     assert np.all(am.initial_transient(large) < am.initial_transient(small) - 0.05)
     assert np.all(am.plateau(large) > am.plateau(small) + 0.01)

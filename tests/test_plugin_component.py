@@ -89,7 +89,7 @@ def test_runs_from_simulate(runs):
     # A forward torque speeds the body through stance: the first stride after it switches
     # on is shorter (the controller then slows the walker back toward its nominal speed).
     first = int(np.argmax(t >= ON))
-    # Measured: 0.12 shorter (the split half step moved the zero run by 4.4e-12, atol above);
+    # Here: 0.12 shorter (the split half step moved the zero run by 4.4e-12, atol above);
     # 0.05 is less than half the effect.
     assert np.all(np.asarray(push.records["step_time"])[first]
                   < np.asarray(plain.records["step_time"])[first] - 0.05)

@@ -373,7 +373,7 @@ def test_proprioceptive_realignment(seed):
         on_tied = (m.v_belt1 == m.v_belt2).to_numpy()
         tied = m[["proprio_correction_1", "proprio_correction_2"]].to_numpy()[on_tied]
         # On tied belts b = omega - v_lab = -v_belt to rounding: the corrections stay ~1e-17
-        # (measured 0 in docs); 1e-9 is loose.
+        # (here 0 in docs); 1e-9 is loose.
         assert np.abs(tied).max() < 1e-9                                # none on tied belts
         c1 = window(m, "proprio_correction_1", 545, 645)
         c2 = window(m, "proprio_correction_2", 545, 645)

@@ -39,12 +39,11 @@ learning_rate = [4e-5, 8e-5, 1.2e-4, 2.4e-4]
 """
 
 
-def _child(argv: list, env: dict | None = None) -> tuple:
+def _child(argv: list) -> tuple:
     """Run ``python argv`` to completion: ``(wall s, peak resident MB, stdout)``."""
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, **(env or {})})
+                            stderr=subprocess.PIPE, text=True)
     out, err = proc.communicate()
     wall = time.perf_counter() - t0
     if proc.returncode:
@@ -79,7 +78,8 @@ def measure(participants: int, strides: int, repeats: int) -> list:
             "--devices", str(devices), "--json"]))
         r = json.loads(out.strip().splitlines()[-1])[0]
         rows.append({"path": "simulate_population", "devices": devices, "wall_s": wall,
-                     "compile_s": r["compile_s"], "run_s": r["run_s"], "peak_mb": peak})
+                     "compile_s": r["compile_s"], "run_s": r["run_s"], "peak_mb": peak,
+                     "participants": participants})
     with tempfile.TemporaryDirectory() as tmp:
         for devices in (1, None, 2):
             flag = [] if devices is None else ["--devices", str(devices)]
@@ -87,7 +87,7 @@ def measure(participants: int, strides: int, repeats: int) -> list:
                 "run", "classic-split-belt", *base, "--quiet", "--no-compile-cache",
                 "--out", os.path.join(tmp, f"run{devices}"), *flag]))
             rows.append({"path": "locad run", "devices": devices or cores, "default": devices is None,
-                         "wall_s": wall, "peak_mb": peak})
+                         "wall_s": wall, "peak_mb": peak, "participants": participants})
         spec = os.path.join(tmp, "bench.toml")
         with open(spec, "w") as f:
             f.write(SWEEP.format(participants=participants // 4))
@@ -95,13 +95,13 @@ def measure(participants: int, strides: int, repeats: int) -> list:
             "sweep", spec, "--strides", str(strides), "--quiet", "--no-compile-cache",
             "--out", os.path.join(tmp, "sweep")]))
         rows.append({"path": "locad sweep", "devices": cores, "default": True, "wall_s": wall,
-                     "peak_mb": peak, "rows": 4 * (participants // 4)})
+                     "peak_mb": peak, "participants": 4 * (participants // 4)})
     for r in rows:
-        n = r.get("rows", participants) * strides
+        n = r["participants"] * strides
+        r["strides"] = strides
         r["participant_strides_per_s"] = n / r["wall_s"]
         if "run_s" in r:
             r["run_participant_strides_per_s"] = n / r["run_s"]
-        r.update(participants=r.get("rows", participants), strides=strides)
     return rows
 
 

@@ -6,14 +6,18 @@ when JAX starts), on the classic split belt with ``--participants`` (default
 
 * ``simulate_population``: the benchmark (:mod:`locad_jax.tools.bench`), one device
   and one per core: compile time and best-of-``--repeats`` run time;
-* ``locad run classic-split-belt``: with ``--devices 1``, the default and
-  ``--devices 2``; end to end (process start, compilation, simulation, table, files);
+* ``locad run classic-split-belt``: with ``--devices 1``, the default (twice: with an
+  empty persistent compilation cache, then with the cache it filled: what a user's
+  next run costs) and ``--devices 2``; end to end (process start, compilation,
+  simulation, table, files);
 * ``locad sweep``: 4 learning rates x ``participants / 4`` participants (the same rows),
   end to end, on the default devices.
 
 Prints each one's wall time, its participant-strides per second (participants x
-strides over the wall time; for the benchmark also over run time alone) and the
-process's peak resident memory; ``--json`` ends with the rows as a JSON list.
+strides over the wall time; over the run time alone: for the benchmark its best
+timed run, for ``locad run`` the simulation as ``run.json`` records it, compilation
+included) and the process's peak resident memory; ``--json`` ends with the rows as a
+JSON list.
 
     python -m locad_jax.bench [--participants 1024] [--strides 3950] [--repeats 2] [--json]
 """
@@ -39,11 +43,12 @@ learning_rate = [4e-5, 8e-5, 1.2e-4, 2.4e-4]
 """
 
 
-def _child(argv: list) -> tuple:
-    """Run ``python argv`` to completion: ``(wall s, peak resident MB, stdout)``."""
+def _child(argv: list, env: dict | None = None) -> tuple:
+    """Run ``python argv`` (environment: ours with ``env``) to completion:
+    ``(wall s, peak resident MB, stdout)``."""
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
     out, err = proc.communicate()
     wall = time.perf_counter() - t0
     if proc.returncode:
@@ -81,13 +86,19 @@ def measure(participants: int, strides: int, repeats: int) -> list:
                      "compile_s": r["compile_s"], "run_s": r["run_s"], "peak_mb": peak,
                      "participants": participants})
     with tempfile.TemporaryDirectory() as tmp:
-        for devices in (1, None, 2):
-            flag = [] if devices is None else ["--devices", str(devices)]
+        cache = {"XDG_CACHE_HOME": os.path.join(tmp, "cache")}
+        for devices, warm in ((1, None), (None, False), (None, True), (2, None)):
+            flag = ([] if devices is None else ["--devices", str(devices)]) + (
+                ["--no-compile-cache"] if warm is None else [])
+            out = os.path.join(tmp, f"run{len(rows)}")
             wall, peak, _ = _child(_module("locad_jax.cli", [
-                "run", "classic-split-belt", *base, "--quiet", "--no-compile-cache",
-                "--out", os.path.join(tmp, f"run{devices}"), *flag]))
+                "run", "classic-split-belt", *base, "--quiet", "--out", out, *flag]), cache)
+            with open(os.path.join(out, "run.json")) as f:
+                run_s = json.load(f)["wall_s"]
             rows.append({"path": "locad run", "devices": devices or cores, "default": devices is None,
-                         "wall_s": wall, "peak_mb": peak, "participants": participants})
+                         "cache": {None: "none", False: "empty", True: "warm"}[warm],
+                         "wall_s": wall, "run_s": run_s, "peak_mb": peak,
+                         "participants": participants})
         spec = os.path.join(tmp, "bench.toml")
         with open(spec, "w") as f:
             f.write(SWEEP.format(participants=participants // 4))
@@ -117,15 +128,16 @@ def main(argv=None):
         ap.error("--participants must be >= 4, --strides and --repeats >= 1")
     print(f"classic split belt, {args.participants} participants x {args.strides} strides, "
           f"float64, {core_count()} cores; each path in a fresh process, one after the other")
-    print(f"{'path':<28} {'devices':>7} {'wall s':>8} {'part-strides/s':>15} "
+    print(f"{'path':<40} {'devices':>7} {'wall s':>8} {'part-strides/s':>15} "
           f"{'run-only /s':>12} {'peak MB':>8}")
     rows = measure(args.participants, args.strides, args.repeats)
     for r in rows:
-        name = r["path"] + (" (default)" if r.get("default") else "")
+        name = r["path"] + (" (default)" if r.get("default") else "") + (
+            f", {r['cache']} cache" if r.get("cache", "none") != "none" else "")
         run_only = r.get("run_participant_strides_per_s")
         run_only = "" if run_only is None else f"{run_only:,.0f}"
         peak = "" if r["peak_mb"] is None else f"{r['peak_mb']:.0f}"
-        print(f"{name:<28} {r['devices']:>7} {r['wall_s']:>8.1f} "
+        print(f"{name:<40} {r['devices']:>7} {r['wall_s']:>8.1f} "
               f"{r['participant_strides_per_s']:>15,.0f} {run_only:>12} {peak:>8}")
     if args.json:
         print(json.dumps(rows))

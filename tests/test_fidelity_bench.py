@@ -66,14 +66,18 @@ def test_the_bench_measures_the_benchmark_and_the_user_path_one_after_the_other(
     from locad_jax import bench as user_bench
 
     rows = user_bench.measure(participants=8, strides=12, repeats=1)
-    paths = [(r["path"], r["devices"], r.get("default", False)) for r in rows]
+    paths = [(r["path"], r["devices"], r.get("default", False), r.get("cache")) for r in rows]
     cores = user_bench.core_count()
-    assert paths == ([("simulate_population", d, False) for d in sorted({1, cores})]
-                     + [("locad run", 1, False), ("locad run", cores, True),
-                        ("locad run", 2, False), ("locad sweep", cores, True)])
+    assert paths == ([("simulate_population", d, False, None) for d in sorted({1, cores})]
+                     + [("locad run", 1, False, "none"), ("locad run", cores, True, "empty"),
+                        ("locad run", cores, True, "warm"), ("locad run", 2, False, "none"),
+                        ("locad sweep", cores, True, None)])
     for r in rows:
         assert r["participants"] == 8 and r["strides"] == 12 and r["peak_mb"] > 50
         # Default rel 1e-6: the bench divides the same two numbers (exact).
         assert r["participant_strides_per_s"] == pytest.approx(8 * 12 / r["wall_s"])
-    bench_rows = [r for r in rows if r["path"] == "simulate_population"]
-    assert all(0 < r["run_s"] < r["wall_s"] for r in bench_rows)
+    timed = [r for r in rows if "run_s" in r]
+    assert len(timed) == len(rows) - 1 and all(0 < r["run_s"] < r["wall_s"] for r in timed)
+    # The warm cache's run compiles nothing: it loads the programs the empty cache's stored.
+    empty, warm = (r for r in rows if r.get("cache") in ("empty", "warm"))
+    assert warm["run_s"] < empty["run_s"]

@@ -70,13 +70,18 @@ def test_learning_run_at_defaults_equals_the_release():
     params = replace_params(lj.Params(), **cli.parse_sets(["body.foot_mass=0.05,0.05",
                                                            "body.added_mass=0,0"]))
     got, plain = make.run(params), make.run(lj.Params())
+    # A learning run: the walker walks all 40 strides and the learner fits from stride 14.
+    assert np.isfinite(got["state"]).all()
+    assert (np.abs(got["grad"]).sum(axis=-1) > 0).sum() >= 20
     for k in make.FIELDS:
         np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
         # Against data stored on the development machine: the event location's rounding at
-        # the belt knot, here 2.2e-13 relative (state) and 5.4e-15 absolute; the walker
-        # falls at stride 13, before the 14-stride window fills, so no fit amplifies it.
-        # 1e-11 / 1e-13: ~50x the measured rounding, far below any change of the model.
-        np.testing.assert_allclose(got[k], ref[k], rtol=1e-11, atol=1e-13, err_msg=k)
+        # the belt knot (~1e-13 relative in the state) passes through the learner's fits
+        # and the memory's slopes: test_core._close's derivation bounds the states at 1e-9
+        # relative and the gradient and memory at 1e-5 (here 9e-11 and 1e-7).
+        loose = k in ("grad", "memory_M", "memory_e")
+        rtol, atol = (1e-5, 1e-9) if loose else (1e-9, 1e-12)
+        np.testing.assert_allclose(got[k], ref[k], rtol=rtol, atol=atol, err_msg=k)
 
 
 # --- parameters, validation, context -------------------------------------------

@@ -105,3 +105,44 @@ def test_device_sweep_is_one_program_for_every_chunking(tmp_path):
     on, off = a[a["exo.magnitude"] == 0.2], a[a["exo.magnitude"] == 0.0]
     assert (on.stride_frequency_hz.dropna().to_numpy()
             != off.stride_frequency_hz.dropna().to_numpy()).all()
+
+
+def test_chunks_are_sized_for_the_large_blocks_of_every_device():
+    from locad_jax.workflows.blocks import LARGE_ROWS
+
+    # The follow-up's grid (2,161 strides) in the default budget: two devices' large
+    # blocks per chunk, so no chunk falls back to the small blocks.
+    assert sweep.rows_per_chunk(2161, 1500, devices=2) == 2 * LARGE_ROWS
+    assert sweep.rows_per_chunk(2161, 1500, devices=1) % LARGE_ROWS == 0
+    assert sweep.rows_per_chunk(2161, 600, devices=2) == LARGE_ROWS   # budget for one only
+    assert sweep.rows_per_chunk(2161, 300, devices=2) < LARGE_ROWS    # for none
+    assert sweep.rows_per_chunk(40, 1500, devices=2) == 4096          # the cap
+    assert sweep.rows_per_chunk(100_000, 10) == 1
+
+
+def test_later_chunks_compile_nothing_whatever_their_points(tmp_path):
+    """Every chunk builds its population from arrays of one shape: a chunk whose rows
+    split over its points differently from the first chunk's compiles no program."""
+    import jax
+
+    p = tmp_path / "s.toml"
+    p.write_text('experiment = "tied-speed-changes"\nparticipants = 5\nstrides = 10\n'
+                 '[grid]\nlearning_rate = [0.0, 1e-4, 2.4e-4]\n')
+    spec = sweep.load_spec(p)
+    fp, out = sweep._fingerprint(spec), str(tmp_path / "out")
+    (tmp_path / "out" / "strides").mkdir(parents=True)
+    # Chunks of 4 rows: points 0 (rows 0-3), 0 and 1 (4 | 5-7), 1 and 2 (8-9 | 10-11), ...
+    sweep.run_chunk(spec, str(tmp_path), fp, 0, 4, out)
+    compiled = []
+
+    def on_event(event, duration, **kw):
+        if event.endswith("backend_compile_duration"):
+            compiled.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(on_event)
+    try:
+        for c in (1, 2, 3):
+            sweep.run_chunk(spec, str(tmp_path), fp, c, 4, out)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_event)
+    assert compiled == []

@@ -8,6 +8,7 @@ groups of them (:class:`locad_jax.model.params.Params`).
 ``locad params``), sweeps and ``run.json`` read one description.
 """
 
+import functools
 import typing
 from typing import NamedTuple
 
@@ -46,12 +47,14 @@ class Leaf(NamedTuple):
 
 def annotations(cls) -> dict:
     """``{field: Spec or None}`` of a NamedTuple class's fields (None: a parameter group)."""
+    return dict(_annotations(cls))
+
+
+@functools.lru_cache(maxsize=None)
+def _annotations(cls) -> tuple:
     hints = typing.get_type_hints(cls, include_extras=True)
-    out = {}
-    for field in cls._fields:
-        meta = getattr(hints.get(field), "__metadata__", ())
-        out[field] = next((m for m in meta if isinstance(m, Spec)), None)
-    return out
+    return tuple((field, next((m for m in getattr(hints.get(field), "__metadata__", ())
+                               if isinstance(m, Spec)), None)) for field in cls._fields)
 
 
 def _field_specs(tree) -> dict:

@@ -63,11 +63,19 @@ def init_population_carry(schedule, config: Config, n: int, p_default=None,
     for every chunk of a long run.
     """
     params, schedule, config, p0 = inp.check_run(params, schedule, config, n, p_default=p_default)
+    return _init_population_jit(schedule, params, p0, config=config, n=n)
+
+
+def _init_population(schedule, params, p0, *, config, n):
     axes = (0 if schedule.t.ndim == 2 else None, batch_axes(params))
     if any(a == 0 for a in jax.tree_util.tree_leaves(axes)):
         return jax.vmap(lambda s, p: init_carry(s, config, p0, p), in_axes=axes)(schedule, params)
     c = init_carry(schedule, config, p0, params)
     return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + a.shape), c)
+
+
+#: One compiled program per shape (not one per operation, as when run eagerly).
+_init_population_jit = compiler.jit(_init_population, static_argnames=("config", "n"))
 
 
 def _population(keys, params, schedule, p_default, carry, noise, *, config, axes_def,

@@ -11,7 +11,6 @@ import time
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..model import constants as C
@@ -161,11 +160,14 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     static = Config(n_strides=chunk, record=record, record_every=min(record_every, chunk),
                     **dict(config or {}))
     params, schedule, cfg, _ = check_run(params, schedule, static, n_rows)
-    per_row = broadcast(params, n_rows)
-    batched = np.ndim(schedule.t) == 2
+    # blocks cut in numpy: no program compiled per population size
+    per_row = jax.tree_util.tree_map(np.asarray, broadcast(params, n_rows))
+    key_data, impl = np.asarray(jax.random.key_data(keys)), jax.random.key_impl(keys)
+    t, v = np.asarray(schedule.t), np.asarray(schedule.v)
     calls = device_groups(block_index(n_rows, jax.local_device_count()))
-    blocks = [(keys[jnp.asarray(ix)], jax.tree_util.tree_map(lambda x: x[ix], per_row),
-               BeltSchedule(schedule.t[ix], schedule.v[ix]) if batched else schedule)
+    blocks = [(jax.random.wrap_key_data(key_data[ix], impl=impl),
+               jax.tree_util.tree_map(lambda x: x[ix], per_row),
+               BeltSchedule(t[ix], v[ix]) if t.ndim == 2 else schedule)
               for ix in calls]
     # rows of each call kept (the first n_rows of the calls in order): the progress bar's
     sizes = np.array([len(ix) for ix in calls])

@@ -131,17 +131,15 @@ def implausible_gait(df):
     above :data:`IMPLAUSIBLE_ASYMMETRY` or a median ``energy_rate`` above
     :data:`IMPLAUSIBLE_ENERGY` times their first strides' median: a model state outside
     human walking, which a figure of medians would show as a silent curve."""
-    import pandas as pd
-
-    walking = df[~df.fallen].sort_values(["participant", "stride"])
-
-    def one(g):
-        first = g.energy_rate.head(IMPLAUSIBLE_WINDOW).median()
-        last = g.tail(IMPLAUSIBLE_WINDOW)
-        return bool(last.step_length_asymmetry.abs().median() > IMPLAUSIBLE_ASYMMETRY
-                    or last.energy_rate.median() > IMPLAUSIBLE_ENERGY * first)
-
-    return pd.Series({j: one(g) for j, g in walking.groupby("participant")}, dtype=bool)
+    walking = df.loc[~df.fallen, ["participant", "stride", "energy_rate",
+                                  "step_length_asymmetry"]].sort_values(["participant", "stride"])
+    walking["step_length_asymmetry"] = walking.step_length_asymmetry.abs()
+    by = walking.groupby("participant")
+    first = by.head(IMPLAUSIBLE_WINDOW).groupby("participant").energy_rate.median()
+    last = by.tail(IMPLAUSIBLE_WINDOW).groupby("participant").median()
+    odd = ((last.step_length_asymmetry > IMPLAUSIBLE_ASYMMETRY)
+           | (last.energy_rate > IMPLAUSIBLE_ENERGY * first))
+    return odd.rename_axis(None).astype(bool)
 
 
 def run_warnings(exp, res, n_strides, df=None) -> list:

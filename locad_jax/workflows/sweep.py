@@ -40,7 +40,6 @@ import os
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
@@ -162,13 +161,17 @@ def _fingerprint(spec) -> str:
     return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def rows_per_chunk(n_records: int, budget_mb: float) -> int:
-    """Rows that fit a memory budget: ~60 floats per recorded stride plus work space;
-    a multiple of the large block (:data:`~locad_jax.workflows.blocks.LARGE_ROWS`) when
-    it holds one."""
-    per_row = (n_records * 60 + 4000) * 8 * 3
+def rows_per_chunk(n_records: int, budget_mb: float, devices: int = 1) -> int:
+    """Rows that fit a memory budget: ~60 floats per recorded stride plus work space,
+    twice (an upper bound of the measured peaks: docs/PERFORMANCE.md); a multiple of
+    ``devices`` large blocks (:data:`~locad_jax.workflows.blocks.LARGE_ROWS`: one per
+    device) when it holds them, else of one."""
+    per_row = (n_records * 60 + 4000) * 8 * 2
     n = int(max(1, min(4096, budget_mb * 2**20 // per_row)))
-    return n - n % LARGE_ROWS if n >= LARGE_ROWS else n
+    for m in (devices * LARGE_ROWS, LARGE_ROWS):
+        if n >= m:
+            return n - n % m
+    return n
 
 
 def _plain(point) -> dict:
@@ -239,27 +242,35 @@ def _point_params(exp, keys, point, spec_dir="."):
 
 
 def _batch(exp, rows, keys_all, points, spec_dir="."):
-    """Stack the rows' parameters and schedules into one population (rows in order)."""
+    """Stack the rows' parameters and schedules into one population (rows in order).
+
+    Each point's parameters are drawn for all of its participants (``keys_all``) and
+    the rows taken from them in numpy: every chunk builds its population from arrays of
+    one shape, whatever its rows (no program compiled per group size)."""
     groups = {}
     for g, j in rows:
         groups.setdefault(g, []).append(j)
     parts = []
     for g, js in groups.items():
-        keys = keys_all[jnp.asarray(js)]
-        params, sched = _point_params(exp, keys, points[g], spec_dir)
-        params = broadcast(params, len(js))
-        if "experiment" in points[g] and sched.t.ndim == 1:   # per-row belts
-            sched = BeltSchedule(jnp.broadcast_to(sched.t, (len(js),) + sched.t.shape),
-                                 jnp.broadcast_to(sched.v, (len(js),) + sched.v.shape))
-        parts.append((keys, params, sched))
-    keys = jnp.concatenate([k for k, _, _ in parts])
-    params = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *[p for _, p, _ in parts])
+        params, sched = _point_params(exp, keys_all, points[g], spec_dir)
+        params = jax.tree_util.tree_map(lambda x: np.asarray(x)[js],
+                                        broadcast(params, len(keys_all)))
+        t, v = np.asarray(sched.t), np.asarray(sched.v)
+        if t.ndim == 2:
+            t, v = t[js], v[js]
+        elif "experiment" in points[g]:   # per-row belts
+            t, v = (np.broadcast_to(a, (len(js),) + a.shape) for a in (t, v))
+        parts.append((js, params, BeltSchedule(t, v)))
+    data = np.asarray(jax.random.key_data(keys_all))
+    keys = jax.random.wrap_key_data(np.concatenate([data[js] for js, _, _ in parts]),
+                                    impl=jax.random.key_impl(keys_all))
+    params = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *[p for _, p, _ in parts])
     scheds = [s for _, _, s in parts]
     if scheds[0].t.ndim == 1:
         schedule = scheds[0]
     else:
-        schedule = BeltSchedule(jnp.concatenate([s.t for s in scheds]),
-                                jnp.concatenate([s.v for s in scheds]))
+        schedule = BeltSchedule(np.concatenate([s.t for s in scheds]),
+                                np.concatenate([s.v for s in scheds]))
     return keys, params, schedule
 
 
@@ -340,7 +351,8 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
     df["participant"] = np.asarray([j for _, j in chunk])[row_idx]
     varied = _varied_names(exp, points, spec_dir)
     for name in sorted({k for p in points for k in p}):
-        vals = [points[g].get(name, _default(exp, name)) for g, _ in chunk]
+        default = _default(exp, name)
+        vals = [points[g].get(name, default) for g, _ in chunk]
         if any(isinstance(v, str) for v in vals):   # a distribution's text: all as text
             vals = np.asarray([v if isinstance(v, str) else f"{v:g}" for v in vals], object)
         else:
@@ -387,7 +399,8 @@ def run_sweep(spec_path, out: str, progress: bool = True, chunk_rows: int | None
     n_strides = int(spec.get("strides", exp.n_strides))
     P, points = spec["participants"], spec["points"]
     n_rec = -(-n_strides // spec["record_every"])
-    size = chunk_rows or rows_per_chunk(n_rec, spec["memory_budget_mb"])
+    size = chunk_rows or rows_per_chunk(n_rec, spec["memory_budget_mb"],
+                                        jax.local_device_count() if client is None else 1)
     fp = _fingerprint(spec)
     os.makedirs(os.path.join(out, "strides"), exist_ok=True)
     man_path = os.path.join(out, "manifest.json")

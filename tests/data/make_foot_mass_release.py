@@ -18,7 +18,10 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import locad_jax as lj  # noqa: E402
-from locad_jax.workflows import protocols as pr  # noqa: E402
+try:   # the layout of the commit this data comes from (e530dd0)
+    from locad_jax import protocols as pr  # noqa: E402
+except ImportError:   # today's, when tests/test_foot_mass.py replays the run
+    from locad_jax.workflows import protocols as pr  # noqa: E402
 
 N_STRIDES, WINDOW, SEED = 40, 14, 3
 FIELDS = ("theta_end", "p_try", "p_good", "J", "state", "memory_M", "memory_e", "step_energy",
@@ -26,8 +29,10 @@ FIELDS = ("theta_end", "p_try", "p_good", "J", "state", "memory_M", "memory_e", 
 
 
 def schedule():
-    """Tied belts for 12 s, then split (a ramp of 3 s): both contexts move."""
-    return pr.Protocol([pr.Phase(12, -0.35, -0.35, "tied"), pr.Phase(30, -0.5, -0.25, "split")],
+    """Tied belts for 12 s, then split (a ramp of 3 s): both contexts move, and the walker
+    keeps walking past the learner's first fits (stride 14 on; at 0.5 / 0.25 m/s it fell
+    at stride 13, before any fit)."""
+    return pr.Protocol([pr.Phase(12, -0.35, -0.35, "tied"), pr.Phase(30, -0.45, -0.3, "split")],
                        ramp_s=3.0).schedule()
 
 

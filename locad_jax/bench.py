@@ -86,7 +86,8 @@ def measure(participants: int, strides: int, repeats: int) -> list:
                      "compile_s": r["compile_s"], "run_s": r["run_s"], "peak_mb": peak,
                      "participants": participants})
     with tempfile.TemporaryDirectory() as tmp:
-        cache = {"XDG_CACHE_HOME": os.path.join(tmp, "cache")}
+        # a cache of its own, used even where LOCAD_NO_COMPILE_CACHE is set (the tests')
+        cache = {"XDG_CACHE_HOME": os.path.join(tmp, "cache"), "LOCAD_NO_COMPILE_CACHE": "0"}
         for devices, warm in ((1, None), (None, False), (None, True), (2, None)):
             flag = ([] if devices is None else ["--devices", str(devices)]) + (
                 ["--no-compile-cache"] if warm is None else [])

@@ -88,16 +88,16 @@ def measure(participants: int, strides: int, repeats: int) -> list:
     with tempfile.TemporaryDirectory() as tmp:
         # a cache of its own, used even where LOCAD_NO_COMPILE_CACHE is set (the tests')
         cache = {"XDG_CACHE_HOME": os.path.join(tmp, "cache"), "LOCAD_NO_COMPILE_CACHE": "0"}
-        for devices, warm in ((1, None), (None, False), (None, True), (2, None)):
+        for devices, use in ((1, "none"), (None, "empty"), (None, "warm"), (2, "none")):
             flag = ([] if devices is None else ["--devices", str(devices)]) + (
-                ["--no-compile-cache"] if warm is None else [])
+                ["--no-compile-cache"] if use == "none" else [])
             out = os.path.join(tmp, f"run{len(rows)}")
             wall, peak, _ = _child(_module("locad_jax.cli", [
                 "run", "classic-split-belt", *base, "--quiet", "--out", out, *flag]), cache)
             with open(os.path.join(out, "run.json")) as f:
                 run_s = json.load(f)["wall_s"]
             rows.append({"path": "locad run", "devices": devices or cores, "default": devices is None,
-                         "cache": {None: "none", False: "empty", True: "warm"}[warm],
+                         "cache": use,
                          "wall_s": wall, "run_s": run_s, "peak_mb": peak,
                          "participants": participants})
         spec = os.path.join(tmp, "bench.toml")

@@ -23,6 +23,7 @@ distributions        ``fold_in(fold_in(key,            ``--vary``/``[vary]`` dis
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..model.config import MAX_STRIDES
 
@@ -40,6 +41,13 @@ def participant_keys(seed: int, n: int, start: int = 0):
     """Keys of participants ``start .. start + n - 1``: independent of ``n``."""
     base = jax.random.key(seed)
     return jax.vmap(lambda j: jax.random.fold_in(base, j))(jnp.arange(start, start + n))
+
+
+def take_keys(keys, rows):
+    """The keys (P,) at ``rows`` (an index array), taken in numpy: no program is compiled
+    for the shapes of ``keys`` and ``rows`` (as indexing the key array would)."""
+    data = np.asarray(jax.random.key_data(keys))
+    return jax.random.wrap_key_data(data[np.asarray(rows)], impl=jax.random.key_impl(keys))
 
 
 def stream_key(key, name: str, sub: int | None = None):

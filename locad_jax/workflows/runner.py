@@ -19,7 +19,7 @@ from ..model.params import Params, broadcast, flat_params
 from ..model.schedule import BeltSchedule
 from ..population.inputs import check_run
 from ..population.simulation import init_population_carry, simulate_population
-from ..population.streams import participant_keys
+from ..population.streams import participant_keys, take_keys
 from .blocks import BLOCK_ROWS, block_index
 from .experiments import Experiment
 from .table import TABLE_RECORDS, population_table
@@ -162,11 +162,9 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     params, schedule, cfg, _ = check_run(params, schedule, static, n_rows)
     # blocks cut in numpy: no program compiled per population size
     per_row = jax.tree_util.tree_map(np.asarray, broadcast(params, n_rows))
-    key_data, impl = np.asarray(jax.random.key_data(keys)), jax.random.key_impl(keys)
     t, v = np.asarray(schedule.t), np.asarray(schedule.v)
     calls = device_groups(block_index(n_rows, jax.local_device_count()))
-    blocks = [(jax.random.wrap_key_data(key_data[ix], impl=impl),
-               jax.tree_util.tree_map(lambda x: x[ix], per_row),
+    blocks = [(take_keys(keys, ix), jax.tree_util.tree_map(lambda x: x[ix], per_row),
                BeltSchedule(t[ix], v[ix]) if t.ndim == 2 else schedule)
               for ix in calls]
     # rows of each call kept (the first n_rows of the calls in order): the progress bar's

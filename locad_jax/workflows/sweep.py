@@ -261,9 +261,7 @@ def _batch(exp, rows, keys_all, points, spec_dir="."):
         elif "experiment" in points[g]:   # per-row belts
             t, v = (np.broadcast_to(a, (len(js),) + a.shape) for a in (t, v))
         parts.append((js, params, BeltSchedule(t, v)))
-    data = np.asarray(jax.random.key_data(keys_all))
-    keys = jax.random.wrap_key_data(np.concatenate([data[js] for js, _, _ in parts]),
-                                    impl=jax.random.key_impl(keys_all))
+    keys = streams.take_keys(keys_all, np.concatenate([js for js, _, _ in parts]))
     params = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *[p for _, p, _ in parts])
     scheds = [s for _, _, s in parts]
     if scheds[0].t.ndim == 1:

@@ -189,6 +189,28 @@ def test_fall_is_flagged_frozen_and_isolated():
     _close(np.asarray(pop.records["J"])[[0, 2]], alone.records["J"], "J")
 
 
+
+def test_a_fallen_walkers_carry_is_the_one_it_had_at_the_start_of_its_fall_stride():
+    """Every state is frozen at a fall, also those a component keeps itself (the learner's
+    window: ``Component.keeps_when_stopped``, which the stride's freeze skips)."""
+    keys = lj.participant_keys(11, 3)
+    gains = jnp.asarray([1.0, 0.0, 1.0])
+    pop = lj.simulate_population(keys, lj.Params(gain_scaling=gains), SPLIT, CFG)
+    fs = int(pop.fall_stride[1])
+    assert 0 < fs < 40
+    before = lj.simulate_population(keys, lj.Params(gain_scaling=gains), SPLIT,
+                                    lj.Config(n_strides=fs))
+    assert not bool(before.fallen[1])
+    flags = ("i", "fallen", "fall_stride", "fall_cause")
+    got = {k: v for k, v in pop.carry._asdict().items() if k not in flags}
+    want = {k: v for k, v in before.carry._asdict().items() if k not in flags}
+    paths = jax.tree_util.tree_flatten_with_path(got)[0]
+    assert any("window" in jax.tree_util.keystr(p) for p, _ in paths)
+    for (path, a), b in zip(paths, jax.tree_util.tree_leaves(want)):
+        name = jax.tree_util.keystr(path)
+        _close(np.asarray(a)[1], np.asarray(b)[1],
+               "memory_M" if "memory" in name or name.endswith(".g") else name)
+
 # --- differentiability ------------------------------------------------------
 
 def test_grad_through_a_step_matches_finite_difference():

@@ -164,6 +164,9 @@ class Component:
       learner_states: entries it appends to the learner's state x (hook ``learner_state``).
       learner_controls: entries it appends to the controller p the learner explores and
         tunes (hook ``tune``).
+      keeps_when_stopped: fields of its state (a NamedTuple) that its own hooks leave
+        unchanged once the walker has stopped (they see the ``stop`` flag); the stride's
+        freeze of a fallen walker's carry skips them, so a large state costs no select.
       doc: one line.
     """
 
@@ -179,6 +182,7 @@ class Component:
     requires: tuple = ()
     learner_states: int = 0
     learner_controls: int = 0
+    keeps_when_stopped: tuple = ()
     doc: str = ""
 
     def __post_init__(self):
@@ -213,6 +217,7 @@ class Component:
                 raise ValueError(f"component {self.name!r}: record {r.name!r} of shape {r.shape} "
                                  "needs one column (or None) per entry of a () or (n,) shape")
         object.__setattr__(self, "requires", tuple(self.requires))
+        object.__setattr__(self, "keeps_when_stopped", tuple(self.keeps_when_stopped))
         for n, hook in ((self.learner_states, "learner_state"), (self.learner_controls, "tune")):
             if not isinstance(n, int) or n < 0:
                 raise ValueError(f"component {self.name!r}: learner_states and learner_controls "

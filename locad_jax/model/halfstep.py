@@ -280,7 +280,7 @@ def _segment(c: _Segments, theta1, belt, schedule, forces, config, last,
     gap = t_ev - t_c
     event = ~last & (fell_full | (t_full > gap))
 
-    def at_event():      # where the segment ends at the event: its angle, time, speed, fall
+    def at_event(q):     # where the segment ends at the event: its angle, time, speed, fall
         f = _interpolant(q)
         theta_ev = _locate(theta_c, theta1, jnp.minimum(gap, t_full), law, f, config.newton_iters)
         w2_ev = law.omega_sq(theta_ev)
@@ -288,8 +288,8 @@ def _segment(c: _Segments, theta1, belt, schedule, forces, config, last,
                 ~(_min_omega_sq(theta_c, theta_ev, w2_ev, law, q) > 0.0))
 
     whole = (theta1, t_full, w2_full, fell_full)
-    theta_ev, t_part, w2_ev, fell_part = lazy.when(event & ~done, at_event, whole) if lazy_events \
-        else at_event()
+    theta_ev, t_part, w2_ev, fell_part = lazy.when(event & ~done, at_event, whole, q) \
+        if lazy_events else at_event(q)
     theta_s = jnp.where(event, theta_ev, theta1)
     w2_s = jnp.where(event, w2_ev, w2_full)
     t_s = jnp.where(event, t_part, t_full)

@@ -212,6 +212,16 @@ def sensed_cost(J, z_mult, z_add, params):
     return J * (1.0 + params.energy_noise_mult * z_mult) + params.energy_noise_add * z_add
 
 
+def _freeze(new: Carry, old: Carry, stop, config: Config) -> Carry:
+    """``old`` where ``stop`` (() bool), else ``new``; a component's
+    ``keeps_when_stopped`` fields are taken from ``new`` (they are ``old``'s already)."""
+    out = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, old)
+    kept = {c.name: out.states[c.name]._replace(
+        **{f: getattr(new.states[c.name], f) for f in c.keeps_when_stopped})
+        for c in config.components if c.keeps_when_stopped}
+    return out._replace(states={**out.states, **kept}) if kept else out
+
+
 def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p_default,
            config: Config):
     """One stride. Returns ``(next carry, record dict)`` (records NaN once fallen)."""
@@ -276,7 +286,7 @@ def stride(carry: Carry, z: Noise, params: Params, schedule: sch.BeltSchedule, p
     new = Carry(i=i + 1, t=t_end, s=s_next, p_good=p_good, states=states, last_J=J,
                 prev_t2=outs.second_half_time[1], fallen=carry.fallen,
                 fall_stride=carry.fall_stride, fall_cause=carry.fall_cause)
-    new = jax.tree_util.tree_map(lambda n, o: jnp.where(stop, o, n), new, carry)
+    new = _freeze(new, carry, stop, config)
     cause = jnp.select([outs.fallen[0], outs.fallen[1], ~jnp.all(jnp.isfinite(s_next)), low],
                        [1, 2, 3, 5], 4).astype(jnp.int32)
     first = ~carry.fallen & fell

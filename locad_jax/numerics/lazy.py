@@ -11,13 +11,24 @@ cannot be transposed: callers that ``jax.grad`` must carry their own
 derivative rule (:func:`locad_jax.model.halfstep.half_step`,
 :func:`locad_jax.model.components.learner.refresh`), unless nothing differentiated flows into
 it (the blocks of noise in :mod:`locad_jax.population.simulation`, drawn from keys).
+
+XLA moves work on values from outside a loop out of it (loop-invariant code
+motion), which would do that work every time; what ``fn`` computes from the
+``operands`` given to :func:`when` stays inside (they pass through a select on
+the loop's own predicate, which changes no value).
 """
 
 import jax
 import jax.numpy as jnp
 
 
-def when(pred, fn, otherwise):
-    """``fn()`` where ``pred`` (() bool), else ``otherwise`` (a pytree like ``fn()``'s)."""
-    return jax.lax.while_loop(lambda c: c[0], lambda c: (jnp.zeros_like(c[0]), fn()),
-                              (jnp.asarray(pred), otherwise))[1]
+def when(pred, fn, otherwise, *operands):
+    """``fn(*operands)`` where ``pred`` (() bool), else ``otherwise`` (a pytree like
+    ``fn``'s result); ``operands``: pytrees of arrays whose work must stay inside."""
+
+    def body(c):
+        live = c[0]
+        ops = jax.tree_util.tree_map(lambda x: jnp.where(live, x, jnp.zeros_like(x)), operands)
+        return jnp.zeros_like(live), fn(*ops)
+
+    return jax.lax.while_loop(lambda c: c[0], body, (jnp.asarray(pred), otherwise))[1]

@@ -18,10 +18,13 @@ def cholesky_solve(a, b):
     One loop over the pivots factors ``a`` and solves ``L y = b`` together, on
     ``[a | b]``: pivot ``j`` scales row ``j`` by ``1 / L_jj`` (giving row ``j`` of
     ``L^T`` and ``y_j``) and subtracts ``L_rj`` times it from each row ``r`` below. A
-    second loop solves ``L^T x = y`` from the last row up. Every entry's updates come
-    in a fixed order (pivot by pivot), whatever the batch or the machine; the
-    floating-point operations are those of an unblocked LAPACK factorisation and
-    triangular solves (``dpotf2``, ``dtrsm``), so is the error bound.
+    second loop solves ``L^T x = y`` from the last row up. Each iteration is one
+    elementwise pass (the new row is put in place by a select, not a scatter: one pass
+    over the matrix fewer). Not unrolled: XLA would fuse the pivots into one another
+    and recompute each entry many times. Every entry's updates come in a fixed order
+    (pivot by pivot), whatever the batch or the machine; the floating-point
+    operations are those of an unblocked LAPACK factorisation and triangular solves
+    (``dpotf2``, ``dtrsm``), so is the error bound.
     """
     n = a.shape[-1]
     rows = jnp.arange(n)
@@ -31,7 +34,8 @@ def cholesky_solve(a, b):
         r = 1.0 / kept_sqrt(g[j, j])
         row = g[j] * r
         below = jnp.where(rows > j, g[:, j] * r, 0.0)
-        return (g - below[:, None] * row[None, :]).at[j].set(row), inv.at[j].set(r)
+        g = jnp.where((rows == j)[:, None], row[None, :], g - below[:, None] * row[None, :])
+        return g, jnp.where(rows == j, r, inv)
 
     g, inv = jax.lax.fori_loop(0, n, pivot, (jnp.concatenate([a, b], axis=1),
                                              jnp.zeros(n, a.dtype)))
@@ -40,7 +44,8 @@ def cholesky_solve(a, b):
         y, x = carry
         i = n - 1 - t
         xi = y[i] * inv[i]
-        return y - jnp.where(rows < i, g[:, i], 0.0)[:, None] * xi[None, :], x.at[i].set(xi)
+        return (y - jnp.where(rows < i, g[:, i], 0.0)[:, None] * xi[None, :],
+                jnp.where((rows == i)[:, None], xi[None, :], x))
 
     return jax.lax.fori_loop(0, n, back, (g[:, n:], jnp.zeros_like(b)))[1]
 

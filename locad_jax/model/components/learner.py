@@ -290,6 +290,7 @@ COMPONENT = Component(
     "least_squares", "learner",
     hooks={"propose": _propose, "update": _update, "record": _record},
     init=lambda params, start: init(start.config.window, *dims(start.config)),
+    keeps_when_stopped=("window",),
     records=(Record("grad", (N_CONTROLS,), "cost units per controller unit",
                     "the learner's gradient estimate after the stride (0 until the window is "
                     "full), with respect to the walker's 8 controls"),),

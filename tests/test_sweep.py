@@ -110,13 +110,15 @@ def test_device_sweep_is_one_program_for_every_chunking(tmp_path):
 def test_chunks_are_sized_for_the_large_blocks_of_every_device():
     from locad_jax.workflows.blocks import LARGE_ROWS
 
-    # The follow-up's grid (2,161 strides) in the default budget: two devices' large
-    # blocks per chunk, so no chunk falls back to the small blocks.
-    assert sweep.rows_per_chunk(2161, 1500, devices=2) == 2 * LARGE_ROWS
-    assert sweep.rows_per_chunk(2161, 1500, devices=1) % LARGE_ROWS == 0
+    # The follow-up's grid (2,161 strides) and the classic protocol in the default budget:
+    # two devices' large blocks per chunk, so no chunk falls back to the small blocks.
+    budget = sweep.MEMORY_BUDGET_MB
+    assert sweep.rows_per_chunk(2161, budget, devices=2) == 2 * LARGE_ROWS
+    assert sweep.rows_per_chunk(3950, budget, devices=2) == 2 * LARGE_ROWS   # the classic
+    assert sweep.rows_per_chunk(2161, budget, devices=1) % LARGE_ROWS == 0
     assert sweep.rows_per_chunk(2161, 600, devices=2) == LARGE_ROWS   # budget for one only
     assert sweep.rows_per_chunk(2161, 300, devices=2) < LARGE_ROWS    # for none
-    assert sweep.rows_per_chunk(40, 1500, devices=2) == 4096          # the cap
+    assert sweep.rows_per_chunk(40, budget, devices=2) == 4096        # the cap
     assert sweep.rows_per_chunk(100_000, 10) == 1
 
 

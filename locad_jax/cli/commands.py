@@ -118,6 +118,8 @@ def cmd_run(args):
     check_memory(args.max_memory, participants, n_strides,
                  f"--participants {participants} x --strides {n_strides}")
     out, _ = start(args, exp.name)
+    from concurrent.futures import ThreadPoolExecutor
+
     from ..workflows import plots, runner, summary, writing
     from ..workflows.table import column_metadata
 
@@ -125,14 +127,16 @@ def cmd_run(args):
         res = runner.run(exp, participants, seed, n_strides, overrides, progress=not args.quiet)
     except KeyboardInterrupt:
         raise Interrupted("during the simulation; no files were written") from None
-    with writing_results(out):
+    with writing_results(out), ThreadPoolExecutor(1) as pool:
         df = res.table(exp.protocol)
-        writing.write_parquet(df, os.path.join(out, "strides.parquet"),
+        # the Parquet file is written (pyarrow, off the GIL) while the figure is drawn
+        parquet = pool.submit(writing.write_parquet, df, os.path.join(out, "strides.parquet"),
                               column_metadata(df.columns, exp.varied_names))
         fig = plots.save_panels(df, exp, os.path.join(out, f"{exp.name}.png"), overrides)
         record = summary.run_record(["locad", *args.argv], exp, overrides, res, seed,
                                     participants, n_strides, df)
         writing.write_json(record, os.path.join(out, "run.json"))
+        parquet.result()
     print(summary.summary(exp, df, res.wall_s, participants, n_strides, res.fallen,
                           res.fall_stride, record["fall_details"], record["warnings"]))
     print(f"wrote {out}/strides.parquet, run.json, {os.path.basename(fig)}")

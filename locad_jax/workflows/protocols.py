@@ -214,16 +214,25 @@ def schedules(protocol: Protocol, keys) -> BeltSchedule:
     return BeltSchedule(t=t, v=v)
 
 
+def phase_codes(protocol: Protocol, t) -> tuple:
+    """:func:`phase_labels` as codes: ``(codes (int8, t's shape), labels)``, the label
+    of time ``t[i]`` being ``labels[codes[i]]`` (``labels[0]`` is "ramp")."""
+    t = np.asarray(t)
+    bounds = protocol.phase_bounds()
+    labels = ["ramp"] + list(dict.fromkeys(label for label, _, _ in bounds))
+    code = {label: i for i, label in enumerate(labels)}
+    out = np.zeros(t.shape, np.int8)
+    for label, a, b in bounds:
+        out[(t >= a) & (t <= b)] = code[label]
+    out[t > bounds[-1][2]] = code[bounds[-1][0]]
+    return out, labels
+
+
 def phase_labels(protocol: Protocol, t) -> np.ndarray:
     """Label of the phase (or "ramp") at each non-dimensional time in ``t``; after
     the protocol's end the belts keep their last speeds, so the last label."""
-    t = np.asarray(t)
-    out = np.full(t.shape, "ramp", dtype=object)
-    bounds = protocol.phase_bounds()
-    for label, a, b in bounds:
-        out[(t >= a) & (t <= b)] = label
-    out[t > bounds[-1][2]] = bounds[-1][0]
-    return out
+    codes, labels = phase_codes(protocol, t)
+    return np.asarray(labels, dtype=object)[codes]
 
 
 # --- The release's protocols ---------------------------------------------------

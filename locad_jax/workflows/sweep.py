@@ -7,7 +7,7 @@ A sweep spec (TOML; shipped ones are in ``sweeps/``)::
     seed = 0
     strides = 3950            # optional (default: the experiment's)
     record_every = 5          # optional: keep every k-th stride in the table
-    memory_budget_mb = 1500   # optional: sizes the chunks of rows
+    memory_budget_mb = 2000   # optional: sizes the chunks of rows
     [grid]                    # the product of these lists ...
     learning_rate = [4e-5, 1.2e-4, 2.4e-4]
     # ... or a list of points:  [[point]]  learning_rate = 1e-4  memory_rate = 0.02
@@ -149,7 +149,8 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
                 participants=num(path, "participants", spec.get("participants", 8), True, 1),
                 seed=num(path, "seed", spec.get("seed", 0), True, 0),
                 record_every=num(path, "record_every", spec.get("record_every", 1), True, 1),
-                memory_budget_mb=num(path, "memory_budget_mb", spec.get("memory_budget_mb", 1500),
+                memory_budget_mb=num(path, "memory_budget_mb",
+                                     spec.get("memory_budget_mb", MEMORY_BUDGET_MB),
                                      minimum=1))
     if "strides" in spec:
         spec["strides"] = num(path, "strides", spec["strides"], True, 1)
@@ -159,6 +160,12 @@ def load_spec(path, vary: dict | None = None, population: dict | None = None) ->
 def _fingerprint(spec) -> str:
     keep = {k: v for k, v in spec.items() if k not in ("memory_budget_mb", "name", "description")}
     return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+#: Default memory budget of a sweep's chunk (MB): by :func:`rows_per_chunk`'s estimate it
+#: holds two devices' large blocks of the classic protocol's 3,950 strides (512 rows: a
+#: chunk of 256 would run as small blocks on two devices, at a third of the speed).
+MEMORY_BUDGET_MB = 2000
 
 
 def rows_per_chunk(n_records: int, budget_mb: float, devices: int = 1) -> int:

@@ -18,7 +18,7 @@ from ..model import constants as C
 from ..model import records as rec_mod
 from ..numerics import compiler
 from .blocks import block_index
-from .protocols import Protocol, phase_labels
+from .protocols import Protocol, phase_codes
 
 #: Records a table needs.
 TABLE_RECORDS = ("t_start", "t_end", "v_belt", "J", "f_energy", "theta_end", "stance_time",
@@ -184,18 +184,33 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
         for column, v in zip(record.columns, entries):
             if column is not None:
                 cols[column.name] = np.asarray(v, float).reshape(-1)
-    for k in cols:
-        if k not in ("participant", "stride"):
-            cols[k] = np.where(fallen, np.nan, cols[k])
+    if fallen.any():
+        for k in cols:
+            if k not in ("participant", "stride"):
+                cols[k] = np.where(fallen, np.nan, cols[k])
     cols["fallen"] = fallen
     known = columns()
     order = [c for c in known if c in cols] + [c for c in cols if c not in known]
     df = pd.DataFrame({c: cols[c] for c in order})
     if protocol is not None:
-        phase = np.full(P * R, "fallen", dtype=object)
-        phase[~fallen] = phase_labels(protocol, t_start[~fallen])
-        df["phase"] = phase
+        codes, labels = phase_codes(protocol, t_start)
+        codes[fallen] = len(labels)
+        df["phase"] = _strings(codes, labels + ["fallen"])
     return df
+
+
+def _strings(codes, labels):
+    """``labels[codes]`` as pandas' default string column, decoded by pyarrow (a few
+    labels repeated over millions of rows: no Python string per row where pandas'
+    strings are pyarrow's)."""
+    import pandas as pd
+    import pyarrow as pa
+
+    dtype = pd.Series(["x"]).dtype
+    if getattr(dtype, "storage", None) != "pyarrow":
+        return np.asarray(labels, dtype=object)[codes]
+    arr = pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(labels, pa.string()))
+    return pd.array(arr.cast(pa.large_string()), dtype=dtype)
 
 
 if __name__ == "__main__":

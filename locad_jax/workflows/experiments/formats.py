@@ -127,7 +127,7 @@ participants = 8                    # per point (default 8)
 seed = 0                            # default 0
 strides = 3950                      # default: the experiment's
 record_every = 5                    # keep every k-th stride in the table (default 1)
-memory_budget_mb = 1500             # sizes the chunks of rows (default 1500)
+memory_budget_mb = 2000             # sizes the chunks of rows (default 2000)
 output = "strides"                  # or "summary": a row per trial (below)
 summary_strides = 100               # "summary": means over the last strides (default 100)
 
@@ -152,7 +152,7 @@ exploration = "lognormal:0.1"
 | `seed` | - | 0 | seed of the participants' noise (`--seed`) |
 | `strides` | strides | the experiment's | strides simulated (`--strides`) |
 | `record_every` | strides | 1 | keep every k-th stride in the table |
-| `memory_budget_mb` | MB | 1500 | sizes the chunks of rows |
+| `memory_budget_mb` | MB | 2000 | sizes the chunks of rows |
 | `output` | - | `"strides"` | `"summary"`: a row per (point, participant): `fallen`, `fall_stride` (-1: none) and each numeric column's mean over the last `summary_strides` strides (NaN for a walker that fell); `locad sweep` then writes `cells.csv` (per point: `trials`, `fall_probability`, the survivors' means) and heat maps of the fall probability over the grid's last two axes |
 | `summary_strides` | strides | 100 | strides averaged by `output = "summary"` |
 | `[grid]` | each parameter's | - | lists whose product is the points |

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import locad_jax  # noqa: F401  (float64)
-from locad_jax.numerics import lazy
+from locad_jax.numerics import compiler, lazy
 
 
 def _inside_while_bodies(hlo: str, op: str) -> list:
@@ -35,7 +35,7 @@ def _inside_while_bodies(hlo: str, op: str) -> list:
 
 def test_work_on_the_operands_stays_in_the_loop():
     M = jnp.asarray(np.random.default_rng(0).normal(size=(12, 13)))
-    f = jax.jit(jax.vmap(lambda p, x: lazy.when(p, lambda x: x @ M, jnp.zeros(13), x)))
+    f = compiler.jit(jax.vmap(lambda p, x: lazy.when(p, lambda x: x @ M, jnp.zeros(13), x)))
     pred = jnp.asarray([True, False, True, False])
     x = jnp.asarray(np.random.default_rng(1).normal(size=(4, 12)))
     out = np.asarray(f(pred, x))

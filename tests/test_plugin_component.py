@@ -144,3 +144,13 @@ def test_runs_from_a_toml_experiment_and_the_command(tmp_path):
     table = by_toml.table(exp.protocol)
     np.testing.assert_array_equal(df["step_length_odd"].to_numpy(),
                                   table["step_length_odd"].to_numpy())
+
+
+def test_a_component_declares_the_state_it_keeps_by_field_names():
+    from locad_jax.model.component import Component
+
+    hooks = {"propose": lambda s, i, p: (s, None), "update": lambda s, i, p: (s, None)}
+    assert Component("mine", "learner", hooks, keeps_when_stopped=["window"]) \
+        .keeps_when_stopped == ("window",)
+    with pytest.raises(ValueError, match="'mine': keeps_when_stopped='window': must be a tuple"):
+        Component("mine", "learner", hooks, keeps_when_stopped="window")

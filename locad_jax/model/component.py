@@ -217,7 +217,11 @@ class Component:
                 raise ValueError(f"component {self.name!r}: record {r.name!r} of shape {r.shape} "
                                  "needs one column (or None) per entry of a () or (n,) shape")
         object.__setattr__(self, "requires", tuple(self.requires))
-        object.__setattr__(self, "keeps_when_stopped", tuple(self.keeps_when_stopped))
+        kept = self.keeps_when_stopped
+        if isinstance(kept, str) or not all(isinstance(f, str) and f.isidentifier() for f in kept):
+            raise ValueError(f"component {self.name!r}: keeps_when_stopped={kept!r}: must be a "
+                             "tuple of field names of its state")
+        object.__setattr__(self, "keeps_when_stopped", tuple(kept))
         for n, hook in ((self.learner_states, "learner_state"), (self.learner_controls, "tune")):
             if not isinstance(n, int) or n < 0:
                 raise ValueError(f"component {self.name!r}: learner_states and learner_controls "

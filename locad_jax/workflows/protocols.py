@@ -215,13 +215,13 @@ def schedules(protocol: Protocol, keys) -> BeltSchedule:
 
 
 def phase_codes(protocol: Protocol, t) -> tuple:
-    """:func:`phase_labels` as codes: ``(codes (int8, t's shape), labels)``, the label
+    """:func:`phase_labels` as codes: ``(codes (int16, t's shape), labels)``, the label
     of time ``t[i]`` being ``labels[codes[i]]`` (``labels[0]`` is "ramp")."""
     t = np.asarray(t)
     bounds = protocol.phase_bounds()
     labels = ["ramp"] + list(dict.fromkeys(label for label, _, _ in bounds))
     code = {label: i for i, label in enumerate(labels)}
-    out = np.zeros(t.shape, np.int8)
+    out = np.zeros(t.shape, np.int16)
     for label, a, b in bounds:
         out[(t >= a) & (t <= b)] = code[label]
     out[t > bounds[-1][2]] = code[bounds[-1][0]]

@@ -108,7 +108,7 @@ def refresh(m: Moments, rows, due) -> Moments:
     under ``vmap`` when any participant is due; they share the stride index,
     so all are due at the same strides). Its derivative is that of the select.
     """
-    return lazy.when(due, lambda: moments(rows), m)
+    return lazy.when(due, moments, m, rows)
 
 
 @refresh.defjvp

@@ -19,12 +19,18 @@ process: the model is float64 by design (the golden tests' tolerances). Set
 model then computes at the process's precision (float32 unless the process
 enables x64 itself; docs/PERFORMANCE.md, "float32").
 
-Before JAX starts its CPU backend, importing the package also turns off XLA's
-concurrency-optimised thunk scheduler (``XLA_FLAGS``): on a CPU it spreads
-the model's many small kernels over threads, and the hand-offs cost more than
-they gain (docs/PERFORMANCE.md). Only for the JAX versions it was measured on, where
-the flag exists (an unknown flag aborts XLA), and never when ``XLA_FLAGS``
-already names it; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves ``XLA_FLAGS`` alone.
+Before JAX starts its CPU backend, importing the package also sets two XLA
+options for the process (``XLA_FLAGS``): it turns off XLA's concurrency-optimised
+thunk scheduler (on a CPU it spreads the model's many small kernels over threads,
+and the hand-offs cost more than they gain: docs/PERFORMANCE.md) and, on x86-64,
+limits XLA's code to AVX2 (``--xla_cpu_max_isa=AVX2``): on a CPU with AVX-512, XLA's
+wider vectors fuse multiplies and adds differently, and the numbers differ from an
+AVX2 CPU's after a few dozen strides; limited, they are the same bits
+(docs/SCALING.md). jaxlib ignores this option per program, so it applies to every
+program of the process; on an AVX2 CPU it changes nothing. Only for the JAX versions
+they were measured on, where the flags exist (an unknown flag aborts XLA), and
+never a flag that ``XLA_FLAGS`` already names; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves
+``XLA_FLAGS`` alone.
 """
 
 import importlib
@@ -45,8 +51,9 @@ else:
                             module=r"locad_jax(\..*)?$")
 
 
-#: XLA flag set at import (see above), for jaxlib versions in [low, high).
+#: XLA flags set at import (see above), for jaxlib versions in [low, high).
 CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+CPU_ISA_FLAG = "--xla_cpu_max_isa=AVX2"
 _FLAG_JAXLIB = ((0, 5), (0, 11))
 
 
@@ -60,21 +67,31 @@ def _backend_started() -> bool:
         return True
 
 
-def _set_cpu_scheduler_flag() -> None:
+def _import_flags() -> tuple:
+    """The flags of :data:`CPU_SCHEDULER_FLAG` and :data:`CPU_ISA_FLAG` this machine gets."""
+    import platform
+
+    isa = platform.machine().lower() in ("x86_64", "amd64")
+    return (CPU_SCHEDULER_FLAG,) + ((CPU_ISA_FLAG,) if isa else ())
+
+
+def _set_xla_flags() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
-    if (os.environ.get("LOCAD_JAX_NO_XLA_FLAGS", "") not in ("", "0")
-            or "xla_cpu_enable_concurrency_optimized_scheduler" in flags or _backend_started()):
+    if os.environ.get("LOCAD_JAX_NO_XLA_FLAGS", "") not in ("", "0") or _backend_started():
         return
     from importlib import metadata
     try:
         version = tuple(int(x) for x in metadata.version("jaxlib").split(".")[:2])
     except Exception:
         return
-    if _FLAG_JAXLIB[0] <= version < _FLAG_JAXLIB[1]:
-        os.environ["XLA_FLAGS"] = f"{flags} {CPU_SCHEDULER_FLAG}".strip()
+    if not _FLAG_JAXLIB[0] <= version < _FLAG_JAXLIB[1]:
+        return
+    add = [f for f in _import_flags() if f.split("=")[0].lstrip("-") not in flags]
+    if add:
+        os.environ["XLA_FLAGS"] = " ".join([flags, *add]).strip()
 
 
-_set_cpu_scheduler_flag()
+_set_xla_flags()
 
 __version__ = "0.4.0"
 

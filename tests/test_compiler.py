@@ -1,6 +1,7 @@
 """How the package compiles: its XLA options, per program and per process."""
 
 import os
+import platform
 import subprocess
 import sys
 
@@ -33,12 +34,15 @@ def _xla_flags(env):
 @pytest.mark.skipif(not (locad_jax._FLAG_JAXLIB[0]
                          <= tuple(int(v) for v in jax.lib.__version__.split(".")[:2])
                          < locad_jax._FLAG_JAXLIB[1]), reason="jaxlib outside the measured range")
-def test_import_turns_off_the_concurrency_scheduler_unless_told_otherwise():
+def test_import_sets_the_scheduler_and_instruction_set_flags_unless_told_otherwise():
     base = {"XLA_FLAGS": "", "LOCAD_JAX_NO_XLA_FLAGS": ""}
-    assert _xla_flags(base) == locad_jax.CPU_SCHEDULER_FLAG
+    ours = " ".join(locad_jax._import_flags())
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        assert ours == f"{locad_jax.CPU_SCHEDULER_FLAG} {locad_jax.CPU_ISA_FLAG}"
+    assert _xla_flags(base) == ours
     given = "--xla_force_host_platform_device_count=2"
-    assert _xla_flags({**base, "XLA_FLAGS": given}) == f"{given} {locad_jax.CPU_SCHEDULER_FLAG}"
-    mine = "--xla_cpu_enable_concurrency_optimized_scheduler=true"
+    assert _xla_flags({**base, "XLA_FLAGS": given}) == f"{given} {ours}"
+    mine = "--xla_cpu_enable_concurrency_optimized_scheduler=true --xla_cpu_max_isa=AVX512"
     assert _xla_flags({**base, "XLA_FLAGS": mine}) == mine
     assert _xla_flags({**base, "LOCAD_JAX_NO_XLA_FLAGS": "1"}) == ""
 

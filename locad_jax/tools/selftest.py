@@ -110,6 +110,23 @@ def differences(now: dict, ref: dict) -> list:
     return out
 
 
+def not_covered(here: dict, ref: dict) -> str | None:
+    """Why bitwise equality with the reference is not claimed for machine ``here``
+    (None: it is: an x86-64 CPU with AVX2 and FMA, XLA's code limited to AVX2 as the
+    package's import sets it, the reference's JAX and jaxlib)."""
+    flags = here["cpu"].get("flags", "").split()
+    if here["machine"].lower() not in ("x86_64", "amd64"):
+        return f"not an x86-64 CPU ({here['machine']})"
+    if not {"avx2", "fma"} <= set(flags):
+        return "a CPU without AVX2 and FMA"
+    if "xla_cpu_max_isa=AVX2" not in os.environ.get("XLA_FLAGS", ""):
+        return ("XLA's code is not limited to AVX2 (XLA_FLAGS lacks --xla_cpu_max_isa=AVX2: "
+                "JAX started before locad_jax was imported, or LOCAD_JAX_NO_XLA_FLAGS is set)")
+    if (here["jax"], here["jaxlib"]) != (ref["jax"], ref["jaxlib"]):
+        return f"another JAX (the reference's: jax {ref['jax']}, jaxlib {ref['jaxlib']})"
+    return None
+
+
 def describe(m: dict) -> str:
     cpu = m["cpu"]
     return (f"{cpu.get('model name', '?')} (family {cpu.get('cpu family', '?')}, model "
@@ -134,6 +151,9 @@ def run(path: str = FINGERPRINT, stream=None) -> int:
         print(f"  {name} {c}: largest difference {d:.3g} (relative {rel:.3g})", file=stream)
     print(f"differs from the reference in {len(diffs)} of "
           f"{sum(len(v) for v in ref['cases'].values())} columns", file=stream)
+    why = not_covered(machine(), ref["machine"])
+    print(f"  expected here: {why}" if why else "  unexpected: on this machine the numbers "
+          "should be the reference's bits; please report it", file=stream)
     return 1
 
 

@@ -3,6 +3,7 @@ import os
 
 os.environ.setdefault("LOCAD_NO_COMPILE_CACHE", "1")   # tests never write the user's cache
 
+import locad_jax  # noqa: E402,F401  (first: its XLA flags apply to the tests' backend, as to users')
 import jax  # noqa: E402
 import pytest
 
@@ -12,6 +13,7 @@ jax.config.update("jax_numpy_rank_promotion", "raise")   # strict numerics
 # leave a started backend alone); tests of several devices use subprocesses.
 jax.devices()
 
+from locad_jax.numerics import programs  # noqa: E402
 from locad_jax.tools import reference  # noqa: E402
 
 
@@ -47,6 +49,7 @@ def _release_compiled_programs():
     """
     yield
     jax.clear_caches()
+    programs.clear()
     gc.collect()
 
 

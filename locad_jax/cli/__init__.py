@@ -23,8 +23,9 @@ the input and the output folder first (:mod:`.arguments`) and writing the
 table, run record and figure atomically. Bad input gives one line
 (``locad: error: ...``, exit 2) before anything runs; Ctrl-C gives one line (exit 130). JAX, pandas and matplotlib
 are imported only by the commands that simulate, so ``locad experiments`` and
-``locad --help`` start at once. JAX's persistent compilation cache is on
-(``$XDG_CACHE_HOME/locad_jax/jax``, else ``~/.cache/locad_jax/jax``) unless
+``locad --help`` start at once. JAX's persistent compilation cache and the cache of
+the model's programs (:mod:`locad_jax.numerics.programs`) are on
+(``$XDG_CACHE_HOME/locad_jax/{jax,programs}``, else under ``~/.cache/locad_jax``) unless
 ``--no-compile-cache`` or ``LOCAD_NO_COMPILE_CACHE=1``.
 """
 

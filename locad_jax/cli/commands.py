@@ -29,12 +29,14 @@ class Interrupted(KeyboardInterrupt):
 
 
 def compile_cache(args) -> str | None:
-    """Turn on JAX's persistent compilation cache unless switched off; returns its folder.
+    """Turn on JAX's persistent compilation cache and the cache of the model's programs
+    (:mod:`locad_jax.numerics.programs`) unless switched off; returns JAX's folder.
     Also splits CPU work over ``--devices`` host devices when given, else (``run``,
     ``sweep``) over one per core if JAX has not started yet in this process."""
     import jax
 
     from .. import _backend_started
+    from ..numerics import programs
     from ..numerics.compiler import use_cpu_devices
 
     if getattr(args, "devices", None) is not None:
@@ -42,11 +44,13 @@ def compile_cache(args) -> str | None:
     elif getattr(args, "every_core", False) and not _backend_started():
         use_cpu_devices()
     if args.no_compile_cache or os.environ.get("LOCAD_NO_COMPILE_CACHE", "") not in ("", "0"):
+        programs.use(None)
         return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     folder = os.path.join(base, "locad_jax", "jax")
     jax.config.update("jax_compilation_cache_dir", folder)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    programs.use(os.path.join(base, "locad_jax", "programs"))
     return folder
 
 

@@ -60,8 +60,9 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     jax_opts = argparse.ArgumentParser(add_help=False)
     jax_opts.add_argument("--no-compile-cache", action="store_true",
-                          help="do not use JAX's persistent compilation cache "
-                               "(also: LOCAD_NO_COMPILE_CACHE=1)")
+                          help="do not use the caches of compiled programs (JAX's persistent "
+                               "compilation cache and the model's programs; also: "
+                               "LOCAD_NO_COMPILE_CACHE=1)")
     jax_opts.add_argument("--quiet", action="store_true", help="no progress bar")
     jax_opts.add_argument("--devices", type=int, metavar="N",
                           help="split each population over N CPU devices, one per core to "

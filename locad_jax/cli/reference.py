@@ -18,10 +18,12 @@ runs or is written; a run in which every participant falls writes its files
 and exits with status 3; Ctrl-C gives one line and exit status 130 (files
 already written are complete; Ctrl-C while a run writes its results waits
 until they are written; a sweep says how many chunks are done and the
-command that resumes it). The commands that simulate keep JAX's compiled
-programs in a persistent cache (`$XDG_CACHE_HOME/locad_jax/jax`, else
-`~/.cache/locad_jax/jax`; `--no-compile-cache` or `LOCAD_NO_COMPILE_CACHE=1`
-turns it off). File formats: [Experiments and sweeps](EXPERIMENTS.md), also
+command that resumes it). The commands that simulate keep compiled programs
+in two caches under `$XDG_CACHE_HOME/locad_jax` (else `~/.cache/locad_jax`): JAX's
+persistent compilation cache (`jax/`) and the model's own programs (`programs/`,
+loaded without tracing the model again: about 2 s less per command;
+`locad_jax.numerics.programs`); `--no-compile-cache` or `LOCAD_NO_COMPILE_CACHE=1`
+turns both off. File formats: [Experiments and sweeps](EXPERIMENTS.md), also
 printed by `locad docs experiments` and `locad docs sweeps`.
 """
 

@@ -19,7 +19,8 @@ from ..model.config import Config
 from ..model import constants as C
 from ..model.params import Params, as_arrays, batch_axes
 from ..model.stride import Carry, init_carry
-from ..numerics import compiler
+from ..model.components import BUILTIN
+from ..numerics import compiler, programs
 from . import inputs as inp
 from .loop import SimResult, run
 
@@ -159,8 +160,10 @@ def simulate_population(keys, params: Params = Params(), schedule=None,
             lambda a, arg: arg if a is None else jax.tree_util.tree_map(
                 lambda y: _shard_rows(y, pad, sharding), arg), x.axes(), args,
             is_leaf=lambda a: a is None)
-    res = _population_jit(*args, config=x.config, axes_def=axes_def, axes_leaves=axes_leaves,
-                          mesh=None if sharding is None else sharding.mesh)
+    static = dict(config=x.config, axes_def=axes_def, axes_leaves=axes_leaves,
+                  mesh=None if sharding is None else sharding.mesh)
+    res = programs.call(_population_jit, "population", args, static,
+                        cacheable=all(c in BUILTIN for c in x.config.components))
     return jax.tree_util.tree_map(lambda a: a[:x.batch], res) if pad else res
 
 

@@ -169,29 +169,43 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
               for ix in calls]
     # rows of each call kept (the first n_rows of the calls in order): the progress bar's
     sizes = np.array([len(ix) for ix in calls])
-    real = np.clip(n_rows - np.concatenate([[0], np.cumsum(sizes)[:-1]]), 0, sizes)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    real = np.clip(n_rows - starts, 0, sizes)
     carries = [init_population_carry(s, cfg, len(k), params=p) for k, p, s in blocks]
-    recs, strides = [[] for _ in blocks], []
+    kept = -(-n_strides // record_every)            # recorded strides (chunks: multiples)
+    records, strides, at = None, [], 0
     t0 = time.perf_counter()
     with tqdm(total=n_rows * n_strides, unit=" participant-strides", unit_scale=True,
               desc="compiling", disable=not progress, leave=False) as bar:
-        done = 0
-        while done < n_strides:
-            step = min(chunk, n_strides - done)
-            if step != cfg.n_strides:
-                cfg = cfg.replace(n_strides=step, record_every=min(record_every, step))
-            for b, (k, p, s) in enumerate(blocks):
-                res = simulate_population(k, p, s, cfg, carry=carries[b])
-                carries[b] = res.carry
-                recs[b].append(jax.device_get(res.records))
-                if b == 0:
-                    strides.append(np.asarray(res.stride[0]))
+        done, pending = 0, []
+        while done < n_strides or pending:
+            # the next chunk is dispatched before the last one's records are copied into
+            # place: the devices compute while the host copies
+            running = []
+            if done < n_strides:
+                step = min(chunk, n_strides - done)
+                if step != cfg.n_strides:
+                    cfg = cfg.replace(n_strides=step, record_every=min(record_every, step))
+                for b, (k, p, s) in enumerate(blocks):
+                    res = simulate_population(k, p, s, cfg, carry=carries[b])
+                    carries[b] = res.carry
+                    running.append((b, res, step))
+                done += step
+            for b, res, step in pending:
+                rec = jax.device_get(res.records)
+                if records is None:
+                    records = {name: np.empty((int(sizes.sum()), kept) + v.shape[2:], v.dtype)
+                               for name, v in rec.items()}
+                for name, v in rec.items():
+                    records[name][starts[b]:starts[b] + sizes[b], at:at + v.shape[1]] = v
                 bar.update(int(real[b]) * step)
-                if b == 0 and done == 0:
+                if b == 0 and at == 0:
                     restart_clock(bar, "simulating")
-            done += step
-    records = {k: np.concatenate([np.concatenate([r[k] for r in rb], axis=1)
-                                  for rb in recs])[:n_rows] for k in recs[0][0]}
+                if b == len(blocks) - 1:
+                    strides.append(np.asarray(res.stride[0]))
+                    at += len(strides[-1])
+            pending = running
+    records = {k: v[:n_rows] for k, v in records.items()}
     fallen = np.concatenate([np.asarray(c.fallen) for c in carries])[:n_rows]
     final = {f: np.concatenate([np.asarray(getattr(c, f)) for c in carries])[:n_rows]
              for f in ("fall_stride", "fall_cause", "t", "s")}

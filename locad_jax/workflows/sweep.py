@@ -47,6 +47,7 @@ from .. import __version__
 from ..model.config import Config, check_selected
 from ..model.params import broadcast, flat_params, replace_params, specs, validate_params
 from ..model.schedule import BeltSchedule
+from ..numerics import programs
 from ..population import streams
 from ..population.streams import participant_keys
 from . import experiments, protocols, runner, variability as va, writing
@@ -340,6 +341,7 @@ def run_chunk(spec: dict, spec_dir: str, fingerprint: str, c: int, chunk_rows: i
     if compile_cache_dir:
         jax.config.update("jax_compilation_cache_dir", compile_cache_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        programs.use(os.path.join(os.path.dirname(compile_cache_dir), "programs"))
     t0 = time.perf_counter()
     exp = spec_experiment(spec, spec_dir)
     n_strides = int(spec.get("strides", exp.n_strides))

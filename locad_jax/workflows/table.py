@@ -183,15 +183,17 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
         entries = [a] if not record.shape else [a[..., j] for j in range(record.shape[-1])]
         for column, v in zip(record.columns, entries):
             if column is not None:
-                cols[column.name] = np.asarray(v, float).reshape(-1)
+                cols[column.name] = np.array(v, float).reshape(-1)     # the table's own
     if fallen.any():
         for k in cols:
             if k not in ("participant", "stride"):
                 cols[k] = np.where(fallen, np.nan, cols[k])
-    cols["fallen"] = fallen
+    cols["fallen"] = fallen.copy()
     known = columns()
     order = [c for c in known if c in cols] + [c for c in cols if c not in known]
-    df = pd.DataFrame({c: cols[c] for c in order})
+    # every column is an array of its own: kept as it is (not copied into one block per
+    # type, which took longer than building the columns)
+    df = pd.DataFrame({c: cols[c] for c in order}, copy=False)
     if protocol is not None:
         codes, labels = phase_codes(protocol, t_start)
         codes[fallen] = len(labels)

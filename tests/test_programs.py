@@ -1,0 +1,118 @@
+"""The cache of compiled programs (``locad_jax.numerics.programs``): a program loaded from
+it computes the traced program's bits, a later process finds it by its key, and a user's
+component is never cached."""
+
+import dataclasses
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pandas as pd
+import pytest
+
+import locad_jax as lj
+from locad_jax.numerics import programs
+
+SCHEDULE = lj.make_schedule([[0.0, -0.35, -0.35], [30.0, -0.35, -0.35], [31.0, -0.5, -0.25]])
+CONFIG = lj.Config(n_strides=40, record=("J", "p_good", "fallen"))
+
+
+def _run(config=CONFIG, n=16):
+    return lj.simulate_population(lj.participant_keys(0, n), lj.Params(), SCHEDULE, config)
+
+
+def _same(a, b):
+    return all(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+
+
+@pytest.fixture
+def cache(tmp_path):
+    programs.use(str(tmp_path))
+    programs.clear()
+    yield tmp_path
+    programs.use(None)
+    programs.clear()
+
+
+def test_the_cache_is_off_unless_a_folder_is_named():
+    assert programs.folder() is None
+
+
+def test_a_loaded_program_computes_the_traced_program_s_bits(cache, monkeypatch):
+    traced = jax.device_get(_run())          # the cache is on: compiled, stored, run
+    assert len(os.listdir(cache)) == 1
+    programs.use(None)
+    assert _same(traced, jax.device_get(_run()))              # the plain jit
+    programs.use(str(cache))
+    programs.clear()                          # as a new process: load from the folder
+
+    def no_compile(*args):
+        raise AssertionError("compiled although the program was in the cache")
+
+    monkeypatch.setattr(programs, "_compile", no_compile)
+    assert _same(traced, jax.device_get(_run()))
+    assert len(os.listdir(cache)) == 1
+
+
+def test_another_configuration_or_shape_is_another_program(cache):
+    x = lj.participant_keys(0, 16)
+    static = {"config": CONFIG}
+    k = programs.key("population", (x,), static)
+    assert k == programs.key("population", (lj.participant_keys(5, 16),), static)
+    assert k != programs.key("population", (lj.participant_keys(0, 24),), static)
+    assert k != programs.key("population", (x,), {"config": CONFIG.replace(n_strides=41)})
+    assert k != programs.key("other", (x,), static)
+
+
+def test_an_unreadable_entry_is_compiled_again_and_replaced(cache):
+    reference = jax.device_get(_run())
+    (entry,) = os.listdir(cache)
+    with open(cache / entry, "wb") as f:
+        f.write(b"partly written")
+    programs.clear()
+    assert _same(reference, jax.device_get(_run()))
+    assert os.path.getsize(cache / entry) > 1000
+
+
+def test_a_user_s_component_is_never_cached(cache):
+    mine = dataclasses.replace(lj.registry.get("velocity_noise"), name="my_sensing")
+    lj.register(mine)
+    try:
+        _run(CONFIG.replace(sensing="my_sensing"))
+    finally:
+        lj.registry.unregister("my_sensing")
+    assert os.listdir(cache) == []
+
+
+@pytest.mark.slow   # four processes, three compiles of the 1,024-row program
+def test_a_later_process_loads_the_program_and_writes_the_same_table(tmp_path):
+    """``locad run`` of 1,024 participants on two devices (the runner's 512-row program):
+    first with JAX's persistent cache alone (its entry for the program is then there: an
+    executable loaded from it and serialized again lacks kernels), then twice with both
+    caches (the first compiles and stores the program, the second loads it: no new entry,
+    the entry untouched) and once with none: the same table, bitwise."""
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "LOCAD_NO_COMPILE_CACHE": "0"}
+    folder = tmp_path / "cache" / "locad_jax" / "programs"
+    jax_only = ("import runpy, sys; from locad_jax.numerics import programs; "
+                "programs.use = lambda folder: None; sys.argv = ['locad'] + sys.argv[1:]; "
+                "runpy.run_module('locad_jax.cli', run_name='__main__')")
+    tables = []
+    for i, (start, flag) in enumerate(((["-c", jax_only], []), (["-m", "locad_jax.cli"], []),
+                                       (["-m", "locad_jax.cli"], []),
+                                       (["-m", "locad_jax.cli"], ["--no-compile-cache"]))):
+        out = tmp_path / f"run{i}"
+        subprocess.run([sys.executable, *start, "run", "classic-split-belt", "--participants",
+                        "1024", "--strides", "40", "--devices", "2", "--quiet", "--out",
+                        str(out), *flag], env=env, check=True, capture_output=True)
+        tables.append(pd.read_parquet(out / "strides.parquet"))
+        if i == 0:
+            assert not folder.exists()
+        if i == 1:
+            entries = {p: os.path.getmtime(folder / p) for p in os.listdir(folder)}
+            assert len(entries) == 1
+    assert {p: os.path.getmtime(folder / p) for p in os.listdir(folder)} == entries
+    for t in tables[1:]:
+        pd.testing.assert_frame_equal(tables[0], t, check_exact=True)

@@ -77,6 +77,15 @@ def test_an_unreadable_entry_is_compiled_again_and_replaced(cache):
     assert os.path.getsize(cache / entry) > 1000
 
 
+def test_the_entries_used_least_recently_go_first(tmp_path):
+    for i, name in enumerate(("old.pkl", "used.pkl", "new.pkl")):
+        (tmp_path / name).write_bytes(b"x" * 100)
+        os.utime(tmp_path / name, (1000 + i, 1000 + i))
+    os.utime(tmp_path / "used.pkl", (2000, 2000))          # loaded since: recent
+    programs.trim(str(tmp_path), max_bytes=250)
+    assert sorted(os.listdir(tmp_path)) == ["new.pkl", "used.pkl"]
+
+
 def test_a_user_s_component_is_never_cached(cache):
     mine = dataclasses.replace(lj.registry.get("velocity_noise"), name="my_sensing")
     lj.register(mine)

@@ -12,7 +12,8 @@ code is not in the key): :func:`call` is told so by its caller. Entries are JAX'
 serialized executables (``jax.experimental.serialize_executable``), written atomically;
 one that cannot be read is compiled again and replaced. A program is compiled for this
 cache outside JAX's persistent one (an executable loaded from there cannot be serialized
-again whole), and not stored if JAX's cache served it all the same.
+again whole), and not stored if JAX's cache served it all the same. The folder holds at
+most :data:`MAX_BYTES` (an entry is 2-3 MB); the entries used least recently go first.
 
 Off unless :func:`use` names a folder (the ``locad`` commands do, beside JAX's cache).
 """
@@ -28,6 +29,8 @@ from . import compiler
 
 _FOLDER = [None]
 _LOADED: dict = {}
+#: Bytes the cache may hold; beyond, the entries used least recently are removed.
+MAX_BYTES = 2 * 2**30
 
 
 def use(folder: str | None) -> None:
@@ -106,10 +109,12 @@ def call(jitted, name: str, args: tuple, static: dict, cacheable: bool = True):
         try:
             with open(path, "rb") as f:
                 program = serialize_executable.deserialize_and_load(*pickle.load(f))
+            os.utime(path)                    # used now (the trim keeps it)
         except Exception:    # absent, partly written by a killed process, another jaxlib's
             program, fresh = _compile(jitted, args, static)
             if fresh:
                 _store(path, serialize_executable.serialize(program))
+                trim(where)
         _LOADED[k] = program
     return program(*args)
 
@@ -155,3 +160,23 @@ def _store(path: str, entry) -> None:
         os.replace(tmp, path)
     except OSError:
         pass
+
+
+def trim(where: str, max_bytes: int | None = None) -> None:
+    """Remove the entries of ``where`` used least recently until it holds at most
+    ``max_bytes`` (default :data:`MAX_BYTES`)."""
+    limit = MAX_BYTES if max_bytes is None else max_bytes
+    try:
+        entries = [os.path.join(where, f) for f in os.listdir(where) if f.endswith(".pkl")]
+        stats = sorted(((os.stat(p).st_mtime, os.path.getsize(p), p) for p in entries),
+                       reverse=True)
+    except OSError:
+        return
+    total = 0
+    for _, size, p in stats:
+        total += size
+        if total > limit:
+            try:
+                os.remove(p)
+            except OSError:
+                pass

@@ -102,7 +102,7 @@ def test_a_later_process_loads_the_program_and_writes_the_same_table(tmp_path):
     first with JAX's persistent cache alone (its entry for the program is then there: an
     executable loaded from it and serialized again lacks kernels), then twice with both
     caches (the first compiles and stores the program, the second loads it: no new entry,
-    the entry untouched) and once with none: the same table, bitwise."""
+    the entry not rewritten) and once with none: the same table, bitwise."""
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "LOCAD_NO_COMPILE_CACHE": "0"}
     folder = tmp_path / "cache" / "locad_jax" / "programs"
     jax_only = ("import runpy, sys; from locad_jax.numerics import programs; "
@@ -120,8 +120,11 @@ def test_a_later_process_loads_the_program_and_writes_the_same_table(tmp_path):
         if i == 0:
             assert not folder.exists()
         if i == 1:
-            entries = {p: os.path.getmtime(folder / p) for p in os.listdir(folder)}
+            entries = {p: (os.stat(folder / p).st_ino, (folder / p).read_bytes())
+                       for p in os.listdir(folder)}
             assert len(entries) == 1
-    assert {p: os.path.getmtime(folder / p) for p in os.listdir(folder)} == entries
+    # the same file (a rewrite replaces it by a new one), the same bytes
+    assert {p: (os.stat(folder / p).st_ino, (folder / p).read_bytes())
+            for p in os.listdir(folder)} == entries
     for t in tables[1:]:
         pd.testing.assert_frame_equal(tables[0], t, check_exact=True)

@@ -65,6 +65,23 @@ def jit(fun=None, **kwargs):
     return _Jit(fun, kwargs)
 
 
+@functools.lru_cache(maxsize=None)
+def cpu_info() -> dict:
+    """The first processor's ``vendor_id``, ``model name``, ``cpu family``, ``model``,
+    ``stepping`` and ``flags`` (``/proc/cpuinfo``); empty where there is none."""
+    keep = ("vendor_id", "model name", "cpu family", "model", "stepping", "flags")
+    out = {}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() in keep:
+                    out.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    return out
+
+
 def core_count() -> int:
     """The cores this process may use (its CPU affinity), at least 1."""
     affinity = getattr(os, "sched_getaffinity", None)

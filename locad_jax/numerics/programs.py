@@ -22,6 +22,7 @@ import functools
 import hashlib
 import os
 import pickle
+import platform
 
 import jax
 
@@ -63,20 +64,6 @@ def _source() -> str:
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=None)
-def _cpu() -> str:
-    """The first processor's model and flags (``/proc/cpuinfo``), or the platform's name."""
-    import platform
-
-    try:
-        with open("/proc/cpuinfo") as f:
-            block = f.read().split("\n\n")[0]
-    except OSError:
-        return platform.processor() or platform.machine()
-    keep = ("vendor_id", "cpu family", "model", "model name", "flags")
-    return "\n".join(line for line in block.splitlines() if line.split(":")[0].strip() in keep)
-
-
 def key(name: str, args, static: dict) -> str:
     """The cache key of program ``name`` called with ``args`` and static arguments ``static``."""
     import jaxlib
@@ -87,7 +74,8 @@ def key(name: str, args, static: dict) -> str:
     devices = [(d.platform, d.device_kind, d.id) for d in jax.local_devices()]
     parts = (_source(), jax.__version__, jaxlib.__version__, os.environ.get("XLA_FLAGS", ""),
              sorted((k, repr(v)) for k, v in jax.config.values.items()), compiler.options(),
-             jax.default_backend(), jax.devices()[0].client.platform_version, devices, _cpu(),
+             jax.default_backend(), jax.devices()[0].client.platform_version, devices,
+             compiler.cpu_info() or platform.processor() or platform.machine(),
              name, sorted((k, repr(v)) for k, v in static.items()), str(tree), inputs)
     return hashlib.sha256(repr(parts).encode()).hexdigest()
 

@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from .. import CPU_ISA_FLAG
+
 #: (experiment, strides; None: the experiment's own).
 CASES = (("classic-split-belt", 1200), ("exo-positive", None))
 PARTICIPANTS = 4
@@ -38,18 +40,13 @@ def machine() -> dict:
     import jax
     import jaxlib
 
-    cpu = {}
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                key, _, value = line.partition(":")
-                key, value = key.strip(), value.strip()
-                if key in ("vendor_id", "model name", "cpu family", "model", "stepping"):
-                    cpu.setdefault(key, value)
-                elif key == "flags" and "flags" not in cpu:
-                    cpu["flags"] = " ".join(sorted(x for x in value.split() if x.startswith(
-                        ("avx", "fma", "sse", "amx"))))
-    except OSError:
+    from ..numerics.compiler import cpu_info
+
+    cpu = {k: v for k, v in cpu_info().items() if k != "flags"}
+    if "flags" in cpu_info():
+        cpu["flags"] = " ".join(sorted(x for x in cpu_info()["flags"].split() if x.startswith(
+            ("avx", "fma", "sse", "amx"))))
+    if not cpu:
         cpu["model name"] = platform.processor() or platform.machine()
     return {"cpu": cpu, "machine": platform.machine(), "jax": jax.__version__,
             "jaxlib": jaxlib.__version__, "numpy": np.__version__}
@@ -119,8 +116,8 @@ def not_covered(here: dict, ref: dict) -> str | None:
         return f"not an x86-64 CPU ({here['machine']})"
     if not {"avx2", "fma"} <= set(flags):
         return "a CPU without AVX2 and FMA"
-    if "xla_cpu_max_isa=AVX2" not in os.environ.get("XLA_FLAGS", ""):
-        return ("XLA's code is not limited to AVX2 (XLA_FLAGS lacks --xla_cpu_max_isa=AVX2: "
+    if CPU_ISA_FLAG.lstrip("-") not in os.environ.get("XLA_FLAGS", ""):
+        return (f"XLA's code is not limited to AVX2 (XLA_FLAGS lacks {CPU_ISA_FLAG}: "
                 "JAX started before locad_jax was imported, or LOCAD_JAX_NO_XLA_FLAGS is set)")
     if (here["jax"], here["jaxlib"]) != (ref["jax"], ref["jaxlib"]):
         return f"another JAX (the reference's: jax {ref['jax']}, jaxlib {ref['jaxlib']})"

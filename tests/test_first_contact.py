@@ -275,10 +275,14 @@ def test_starts_span_the_parameters_range():
     # exp(log 1e-4 +- log 10): rounding ~ eps |log x| ~ 2e-15 relative; 1e-12 is loose.
     np.testing.assert_allclose(np.exp(pts[:, 0]), [1e-4, 1e-5, 1e-3], rtol=1e-12)
     b = fitting.transforms(["learning_rate"], {"learning_rate": (1e-5, 1e-3)})[0]
-    assert (b.kind, b.lo, b.hi) == ("logit", 1e-5, 1e-3)
+    assert (b.kind, b.lo, b.hi) == ("log-logit", 1e-5, 1e-3)        # two decades: in log
     vals = [float(b.from_free(z)) for z in fitting.start_points([0.0], 5, [b])[1:, 0]]
     # Default rtol 1e-7: a logistic transform and its inverse (a few eps).
-    np.testing.assert_allclose(vals, 1e-5 + (1e-3 - 1e-5) * np.array([1, 3, 5, 7]) / 8)
+    np.testing.assert_allclose(vals, 1e-5 * 100.0 ** (np.array([1, 3, 5, 7]) / 8))
+    m = fitting.transforms(["memory_rate"], {"memory_rate": (0.2, 0.6)})[0]
+    assert m.kind == "logit"                                           # less than a decade
+    vals = [float(m.from_free(z)) for z in fitting.start_points([0.0], 5, [m])[1:, 0]]
+    np.testing.assert_allclose(vals, 0.2 + 0.4 * np.array([1, 3, 5, 7]) / 8)
     with pytest.raises(ValueError, match="bounds learning_rate=-1:1"):
         fitting.transforms(["learning_rate"], {"learning_rate": (-1, 1)})
 

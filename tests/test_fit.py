@@ -92,8 +92,9 @@ def test_load_observed_rejects_unreadable_files(tmp_path):
 
 def test_fitted_names_are_checked_and_mapped_to_free_space():
     trs = fitting.transforms(["learning_rate", "memory_rate", "nominal_energy"])
-    assert [t.kind for t in trs] == ["log", "logit", "identity"]
-    for t, x in zip(trs, (1.2e-4, 0.01, 0.3)):
+    trs.append(fitting.transforms(["learning_rate"], {"learning_rate": (1e-6, 1e-2)})[0])
+    assert [t.kind for t in trs] == ["log", "logit", "identity", "log-logit"]
+    for t, x in zip(trs, (1.2e-4, 0.01, 0.3, 4e-5)):
         # log/exp and logit/logistic round trips: rounding ~ eps |z| (free value z); 1e-12 loose.
         assert float(t.from_free(t.to_free(x))) == pytest.approx(x, rel=1e-12)
     with pytest.raises(ValueError, match="learnin_rate: unknown"):
@@ -459,9 +460,10 @@ def test_model_step_lengths_are_the_tables_in_metres(observed):
 
 @pytest.mark.slow
 def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_away(observed):
-    """Started at 100x the true learning rate (bounds 1e-6..1e-2), where the loss is flat
-    in it, Adam (10 iterations) stays there; CMA-ES (15 generations) and a 20-cell grid (log-spaced over
-    the bounds: neighbouring cells a factor 1.58 apart) find the truth."""
+    """Started at 100x the true learning rate (bounds 1e-6..1e-2, searched in log), where
+    the loss is flat in it, Adam (10 iterations) stays there; CMA-ES (15 generations)
+    finds the truth in nearly every seed and a 20-cell grid (log-spaced over the bounds:
+    neighbouring cells a factor 1.58 apart) finds it."""
     exp, obs, _, _ = observed["learning-rate-lower"]
     true = float(exp.params().learning_rate)
     kw = dict(seed=1, participants_model=4, start_values={"learning_rate": 100 * true},
@@ -470,11 +472,18 @@ def test_cmaes_and_the_grid_find_the_learning_rate_the_gradient_misses_from_far_
            for m, extra in (("gradient", {"iterations": 10}), ("cmaes", {"iterations": 15}),
                             ("grid", {"grid": 20}))}
     err = {m: got[m].values["learning_rate"] / true - 1 for m in got}
-    print("far start, relative error:", err, {m: round(r.info["wall_s"]) for m, r in got.items()})
+    cma = [got["cmaes"].values["learning_rate"] / true - 1] + [
+        fitting.fit(obs, exp, ["learning_rate"], method="cmaes", iterations=15,
+                    **{**kw, "seed": s}).values["learning_rate"] / true - 1 for s in range(2, 7)]
+    print("far start, relative error:", err, "CMA-ES seeds 1-6:", np.round(cma, 3),
+          {m: round(r.info["wall_s"]) for m, r in got.items()})
     assert abs(err["gradient"]) > 1.0                 # it stays near its start
     # Loose recovery bound: fitted alone the learning rate comes within 2-4% (docs/
     # FITTING.md); 15% is the docs' recovery bound, far below the start's 99x error.
-    assert abs(err["cmaes"]) < 0.15
+    # CMA-ES is random: on the flat plateau a run can drift to the upper bound instead
+    # (measured over seeds 1-12: 1 run did; with a first step of 1 instead of 2, 5 did),
+    # so 5 of 6.
+    assert sum(abs(e) < 0.15 for e in cma) >= 5
     # the grid's best cell: the one nearest the truth, within half a cell (0.1 decades)
     assert abs(np.log10(1 + err["grid"])) < 0.1 + 0.02 and got["grid"].converged
     assert got["grid"].info["grid_points"] == 20

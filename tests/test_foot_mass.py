@@ -25,6 +25,7 @@ from locad_jax.model import schedule as sch
 from locad_jax.model.components import swing
 from locad_jax.model import walker
 from locad_jax.model.params import as_arrays, replace_params, validate_params
+from locad_jax.tools import tolerances as tol
 
 import seeds
 
@@ -62,9 +63,11 @@ def test_learning_run_at_defaults_equals_the_release():
     """A short learning run (tied then split belts, memory and learner on) with the
     foot-mass group at its defaults set explicitly equals, bitwise, the run without
     it, and equals the release's code (data written by
-    tests/data/make_foot_mass_release.py from the commit before this component) to
-    rounding: bitwise until the half step's event location was evaluated by Horner's
-    rule, which changed the last bits of the half steps that hold a belt knot."""
+    tests/data/make_foot_mass_release.py from the commit before this component) within
+    the golden tolerances: bitwise until the half step's event location was evaluated by
+    Horner's rule (the last bits of the half steps that hold a belt knot); since 0.4.0
+    the sines and cosines are the package's own and the learner's fit is its slid
+    inverse (docs/MODEL.md), which move the fits more."""
     make = _release_run()
     ref = np.load(os.path.join(DATA, "foot_mass_release.npz"))
     params = replace_params(lj.Params(), **cli.parse_sets(["body.foot_mass=0.05,0.05",
@@ -75,13 +78,20 @@ def test_learning_run_at_defaults_equals_the_release():
     assert (np.abs(got["grad"]).sum(axis=-1) > 0).sum() >= 20
     for k in make.FIELDS:
         np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
-        # Against data stored on the development machine: the event location's rounding at
-        # the belt knot (~1e-13 relative in the state) passes through the learner's fits
-        # and the memory's slopes: test_core._close's derivation bounds the states at 1e-9
-        # relative and the gradient and memory at 1e-5 (here 9e-11 and 1e-7).
-        loose = k in ("grad", "memory_M", "memory_e")
-        rtol, atol = (1e-5, 1e-9) if loose else (1e-9, 1e-12)
-        np.testing.assert_allclose(got[k], ref[k], rtol=rtol, atol=atol, err_msg=k)
+        # Against data stored from earlier numerics: last-bit differences (~1e-13 relative
+        # in a step) pass through the learner's fits, which in this run's first strides of
+        # learning are barely determined (13 rows, 13 unknowns): the gradients differ by
+        # up to 1.1e-4 relative here, the controller by the learning step times that (at
+        # most the trust radius 1.4e-4 a stride: ~1e-8 over 10 strides; here 6e-10), the
+        # states and times by as much. The golden learning tolerances (an implementation as
+        # accurate as the release: 1e-7 in states and controllers, 1e-6 in the memory, the
+        # gradient 1e-2 of max(1, |g|)) are the claim "equals the release".
+        if k == "grad":
+            scale = np.maximum(1.0, np.abs(ref[k]).max(axis=-1, keepdims=True))
+            assert np.all(np.abs(got[k] - ref[k]) <= tol.GRADIENT_RELATIVE * scale), k
+        else:
+            atol = 1e-6 if k.startswith("memory") else 1e-7
+            np.testing.assert_allclose(got[k], ref[k], rtol=0, atol=atol, err_msg=k)
 
 
 # --- parameters, validation, context -------------------------------------------

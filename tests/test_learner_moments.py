@@ -95,3 +95,71 @@ def test_sliding_fit_equals_the_direct_fit_through_the_split(snapshots):
     assert float(jnp.max(m2_err)) < 1e-12
     assert float(jnp.max(rel)) < 1e-6
     np.testing.assert_allclose(snapshots.g, g_slide, rtol=0, atol=1e-9 * float(jnp.max(size)))
+
+
+def test_the_slid_inverse_stays_an_inverse_through_the_split(snapshots):
+    """The inverse the learner carries (three Sherman-Morrison steps a stride, factored
+    afresh every W strides) against the moments' block it inverts, and the refined fit
+    against the direct one, at the worst-conditioned strides of a run."""
+    def check(st):
+        Mzz = st.moments.m2[:12, :12]
+        fresh = learner.gram_inverse(st.moments, 12)
+        newest = st.window.rows[0]
+        slid = learner.model_gradient(learner.fit(st.moments, newest, 12, True, st.inverse)[0], True)
+        direct = learner.model_gradient(learner.fit(st.moments, newest, 12)[0], True)
+        scale = jnp.sqrt(jnp.diagonal(Mzz))              # compare in the unit-diagonal scaling
+        residual = jnp.max(jnp.abs((st.inverse @ Mzz - jnp.eye(12)) * scale[:, None] / scale[None, :]))
+        fresh_residual = jnp.max(jnp.abs((fresh @ Mzz - jnp.eye(12)) * scale[:, None] / scale[None, :]))
+        return residual, fresh_residual, slid, direct
+
+    residual, fresh_residual, slid, direct = jax.vmap(check)(snapshots)
+    size = jnp.maximum(1.0, jnp.max(jnp.abs(direct), axis=1))
+    rel = float(jnp.max(jnp.max(jnp.abs(slid - direct), axis=1) / size))
+    print(f"|I - P M| up to {float(jnp.max(residual)):.1e} (fresh factor {float(jnp.max(fresh_residual)):.1e}); "
+          f"gradient {rel:.1e} of max(1, |g|)")
+    # Here (residuals in the unit-diagonal scaling): the slid inverse's up to 5.4e-5 in
+    # the strides after the split (29 slides of rounding cond x eps at cond ~1e5 since
+    # the last factorisation), a fresh factor's 2e-10. Below 1e-3 the refinement still
+    # contracts the product's error a thousandfold. The refined fit agrees with the
+    # direct one to 4.9e-9 of max(1, |g|); both carry the fit's cond^2 eps ~1e-8 worst
+    # case (learner.fit), so 1e-7 bounds their difference.
+    assert float(jnp.max(residual)) < 1e-3
+    assert rel < 1e-7
+
+
+def test_a_failed_inverse_step_is_detected_and_the_inverse_factored_afresh(monkeypatch):
+    """A window that stays regular slides to the freshly factored inverse; one whose
+    newest row removes the only spread of a regressor turns singular, which the step
+    reports; where a step fails, the update factors the inverse afresh."""
+    rng = np.random.default_rng(4)
+    W, k = 30, learner.ROW
+    rows = 1e-2 * rng.normal(size=(W, k))
+    m = learner.moments(rows)
+    P = learner.gram_inverse(m, 12)
+    new = 1e-2 * rng.normal(size=k)
+    moved = rows.copy(); moved[7] = new
+    P2, ok = learner.slide_inverse(P, m, jnp.asarray(rows[7]), jnp.asarray(new), 12, W)
+    assert bool(ok)
+    np.testing.assert_allclose(P2, learner.gram_inverse(learner.moments(moved), 12),
+                               rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(P2))))
+    # column 3 spread by row 7 alone; the new row 7 takes that spread away
+    rows[:, 3] = 0.5
+    rows[7, 3] = 0.6
+    new[3] = 0.5
+    m = learner.moments(rows)
+    _, ok = learner.slide_inverse(learner.gram_inverse(m, 12), m, jnp.asarray(rows[7]),
+                                  jnp.asarray(new), 12, W)
+    assert not bool(ok)
+
+    # every step "fails" at tolerance 2 (a denominator is at most its terms' size):
+    # the update's inverse is then the fresh factor of its moments, bitwise
+    cfg = lj.Config()
+    st = learner.from_window(jnp.zeros(8), jnp.asarray(1e-2 * rng.normal(size=(W, k))))
+    s, s2 = jnp.asarray(rng.normal(0, 0.1, 5)), jnp.asarray(rng.normal(0, 0.1, 5))
+    p = jnp.asarray(rng.normal(0, 0.1, 8))
+    params = lj.params.as_arrays(lj.Params())
+    kept, _ = learner.update(st, 40, s, p, s2, 0.3, False, params, cfg)
+    monkeypatch.setattr(learner, "SLIDE_TOLERANCE", 2.0)
+    new, _ = learner.update(st, 40, s, p, s2, 0.3, False, params, cfg)
+    np.testing.assert_array_equal(new.inverse, learner.gram_inverse(new.moments, 12))
+    assert not np.array_equal(kept.inverse, new.inverse)

@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from ..numerics import trig
 from . import constants as C
 from .hooks import Observation
 
@@ -32,7 +33,7 @@ def errors(obs: Observation, nominals, vfoot_nominal=C.VFOOT_NOMINAL):
     """
     theta, y, S = obs.state[0], obs.state[2], obs.state[3]
     d_omega = obs.omega - nominals[1]
-    d_y = jnp.sin(theta) + y - nominals[3]
+    d_y = trig.sin(theta) + y - nominals[3]
     d_S = S - nominals[4]
     d_lab = obs.v_lab - (nominals[1] + vfoot_nominal)
     return jnp.stack([d_omega, d_y, d_S, d_lab - d_omega])

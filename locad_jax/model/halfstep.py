@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..numerics import lazy, portable
+from ..numerics import lazy, portable, trig
 from . import schedule as sch
 
 
@@ -89,14 +89,14 @@ class _Law(NamedTuple):
     on: tuple            # () float switch of each force in this segment
 
     def omega_sq(self, theta):
-        w2 = (self.w2_c + 2.0 * (jnp.cos(self.theta_c) - jnp.cos(theta))
-              - 2.0 * self.a * (jnp.sin(theta) - jnp.sin(self.theta_c)))
+        w2 = (self.w2_c + 2.0 * (trig.cos(self.theta_c) - trig.cos(theta))
+              - 2.0 * self.a * (trig.sin(theta) - trig.sin(self.theta_c)))
         for f, on in zip(self.forces, self.on):
             w2 = w2 + 2.0 * on * (f.potential(theta) - f.potential(self.theta_c))
         return w2
 
     def accel(self, theta):
-        acc = jnp.sin(theta) - self.a * jnp.cos(theta)
+        acc = trig.sin(theta) - self.a * trig.cos(theta)
         for f, on in zip(self.forces, self.on):
             acc = acc + on * f.torque(theta)
         return acc
@@ -165,7 +165,7 @@ def _interpolant(q: _Quad) -> _Interpolant:
 
 def _min_omega_sq(lo, hi, w2_hi, law: _Law, q: _Quad):
     """Smallest omega^2 on [lo, hi] (``w2_hi`` at hi): nodes inside, ends, critical angle atan(a)."""
-    crit = jnp.clip(jnp.arctan(law.a), lo, hi)
+    crit = jnp.clip(trig.arctan(law.a), lo, hi)
     ends = jnp.minimum(jnp.minimum(law.w2_c, w2_hi), law.omega_sq(crit))
     inside = (q.theta >= lo) & (q.theta <= hi)
     return jnp.minimum(ends, jnp.min(jnp.where(inside, q.w2, jnp.inf)))

@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from ..numerics import trig
 from . import constants as C
 from . import halfstep, schedule as sch
 from .controller import Controls
@@ -58,7 +59,7 @@ def lowest_height(theta_end):
     stance phases from its (..., 2) end-of-stance angles: within a half step theta rises
     monotonically and the new leg lands at ``-theta_e``, so the extreme angle is the
     largest ``|theta_e|`` (exact)."""
-    return jnp.cos(jnp.max(jnp.abs(theta_end), axis=-1))
+    return trig.cos(jnp.max(jnp.abs(theta_end), axis=-1))
 
 
 def energy_rate(step_energy, step_time):
@@ -100,7 +101,7 @@ def step(state, controls: Controls, t0, step_odd: bool, env: Environment, nomina
     T1 = tE - t0
 
     # Push-off along the trailing leg, then heel strike on the leading leg.
-    ce, se = jnp.cos(theta_e), jnp.sin(theta_e)
+    ce, se = trig.cos(theta_e), trig.sin(theta_e)
     v_e = omega_e * jnp.stack([ce, -se])
     v_po = v_e + P * jnp.stack([se, ce])
     W_po = jnp.abs(0.5 * jnp.sum(v_po ** 2) - 0.5 * jnp.sum(v_e ** 2))

@@ -21,6 +21,7 @@ Conventions (docs/MODEL.md "Outputs"):
 import jax
 import jax.numpy as jnp
 
+from ..numerics import trig
 from ..model import constants as C
 from ..model.walker import energy_rate
 
@@ -29,7 +30,7 @@ CALORIMETRY_TAU_S = 44.0
 
 def step_lengths(theta_end):
     """(..., 2) step lengths of the odd and even step."""
-    return 2.0 * jnp.abs(jnp.sin(theta_end))
+    return 2.0 * jnp.abs(trig.sin(theta_end))
 
 
 def _asym(a, b):

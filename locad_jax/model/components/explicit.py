@@ -43,6 +43,7 @@ from typing import Annotated, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ...numerics import trig
 from ..component import Column, Component, Record
 from ..spec import Spec
 
@@ -78,7 +79,7 @@ def init(group: ExplicitFeedback) -> ExplicitState:
 
 def asymmetry(theta_end):
     """Step length asymmetry ``(D_even - D_odd) / (D_even + D_odd)`` of (..., 2) angles."""
-    D = 2.0 * jnp.abs(jnp.sin(theta_end))
+    D = 2.0 * jnp.abs(trig.sin(theta_end))
     return (D[..., 1] - D[..., 0]) / (D[..., 1] + D[..., 0])
 
 
@@ -90,9 +91,9 @@ def is_on(group: ExplicitFeedback, t):
 def _add_length(theta, dD):
     """``theta`` whose step length ``2 |sin theta|`` is changed by ``dD`` (written as an
     increment of ``theta``, so that ``dD = 0`` returns ``theta`` bitwise)."""
-    half = jnp.abs(jnp.sin(theta))
+    half = jnp.abs(trig.sin(theta))
     new = jnp.clip(half + 0.5 * dD, 0.0, 1.0)
-    return theta + jnp.sign(theta) * (jnp.arcsin(new) - jnp.arcsin(half))
+    return theta + jnp.sign(theta) * (trig.arcsin(new) - trig.arcsin(half))
 
 
 def command(state: ExplicitState, group: ExplicitFeedback, p_try, t):

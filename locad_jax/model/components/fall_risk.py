@@ -41,6 +41,7 @@ from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
 
+from ...numerics import portable, trig
 from ..component import Column, Component, Record
 from ..spec import Spec
 from ..walker import lowest_height
@@ -64,7 +65,7 @@ def segment_heights(theta_end):
     """(..., 3) the lowest centre-of-mass height (leg lengths) of the stride's three stance
     segments from its (..., 2) end-of-stance angles (exact; see the module)."""
     a = jnp.abs(theta_end)
-    return jnp.cos(jnp.stack([a[..., 0], jnp.maximum(a[..., 0], a[..., 1]), a[..., 1]], -1))
+    return trig.cos(jnp.stack([a[..., 0], jnp.maximum(a[..., 0], a[..., 1]), a[..., 1]], -1))
 
 
 def capture_points(theta_end, end_omega, mid_omega):
@@ -73,14 +74,14 @@ def capture_points(theta_end, end_omega, mid_omega):
     mid-stance it reaches: ``x + v`` rises over each half step (see the module), so a
     segment's largest value is at its half steps' ends: the end of stance (``sin theta_e +
     omega_e cos theta_e``) and the mid-stance (``omega_m``)."""
-    end = jnp.abs(jnp.sin(theta_end) + end_omega * jnp.cos(theta_end))
+    end = jnp.abs(trig.sin(theta_end) + end_omega * trig.cos(theta_end))
     mid = jnp.abs(mid_omega)
     return jnp.stack([end[..., 0], jnp.maximum(mid[..., 0], end[..., 1]), mid[..., 1]], -1)
 
 
 def penalty(excess, width, fr: FallRiskParams):
     """``clip(excess / max(width, eps), 0, 1) ** power``, elementwise."""
-    return jnp.clip(excess / jnp.maximum(width, fr.eps), 0.0, 1.0) ** fr.power
+    return portable.power(jnp.clip(excess / jnp.maximum(width, fr.eps), 0.0, 1.0), fr.power)
 
 
 def margin_penalty(theta_end, fr: FallRiskParams):

@@ -9,7 +9,12 @@ singular), and descends the asymptotic gradient ``g = (F (I-A)^-1 B + G)^T``.
 The fit needs only the window's mean and centred second moment
 (:class:`Moments`); they are slid by one row per stride (:func:`slide`) and
 computed afresh every ``W`` strides (:func:`refresh`), which keeps them
-within ~1e-12 of the direct ones (``tests/test_learner_moments.py``).
+within ~1e-12 of the direct ones (``tests/test_learner_moments.py``). The
+inverse of the regressors' block of the second moment is slid with them (three
+Sherman-Morrison steps, :func:`slide_inverse`) and factored afresh at the same
+strides (:func:`gram_inverse`); the fit multiplies by it and refines the product
+once against the moments (:func:`fit`), as accurate as the direct solve and a
+fraction of its work.
 """
 
 import math
@@ -118,12 +123,58 @@ def _refresh_jvp(primals, tangents):
         lambda x, y: jnp.where(due, x, y), moments(rows), m), (m, rows), tangents[:2])
 
 
+#: A Sherman-Morrison step whose denominator keeps less than this fraction of its
+#: terms' size (cancellation) is not trusted: the inverse is factored afresh instead
+#: (far below the fractions the model's runs show: docs/MODEL.md).
+SLIDE_TOLERANCE = 1e-6
+
+
+def gram_inverse(m: Moments, n_z: int):
+    """The inverse (n_z, n_z) of the regressors' block ``m.m2[:n_z, :n_z]``, by a
+    Cholesky factorisation of the block scaled to a unit diagonal (zero-variance
+    columns unscaled)."""
+    var = jnp.diagonal(m.m2)[:n_z]
+    pos = var > 0
+    inv = 1.0 / jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+    lhs = m.m2[:n_z, :n_z] * inv[:, None] * inv[None, :]
+    return linalg.cholesky_solve(lhs, jnp.eye(n_z)) * inv[:, None] * inv[None, :]
+
+
+def _product(a, b):
+    """``a @ b`` for small matrices as one elementwise product and sum (under ``vmap`` a
+    fused loop; XLA's batched dot of 12 x 12 blocks is several times slower)."""
+    return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
+def slide_inverse(inverse, m: Moments, old, new, n_z: int, W: int):
+    """``inverse`` of the regressors' block after :func:`slide` replaced row ``old`` by
+    ``new`` (k,) in a window of ``W`` rows (``m``: the moments before), and whether
+    every step held (() bool).
+
+    :func:`slide`'s change ``a a^T - b b^T - d d^T / W`` in three Sherman-Morrison
+    steps, ``P <- P - (P u)(P u)^T / (1/sigma + u^T P u)``; each intermediate matrix
+    is a positive-definite second moment (``m2' + d d^T / W`` after the second step),
+    so a step fails only where the window itself turns singular: then its
+    denominator cancels (below :data:`SLIDE_TOLERANCE`) or is not finite.
+    """
+    a, b, d = (new - m.mean)[:n_z], (old - m.mean)[:n_z], (new - old)[:n_z]
+    ok = jnp.asarray(True)
+    for u, c in ((a, 1.0), (b, -1.0), (d, -float(W))):      # c = 1 / sigma
+        pu = _product(inverse, u[:, None])[:, 0]
+        q = jnp.sum(u * pu)
+        den = c + q
+        ok = ok & (jnp.abs(den) >= SLIDE_TOLERANCE * (abs(c) + jnp.abs(q)))
+        inverse = inverse - jnp.outer(pu, pu) / den
+    return inverse, ok
+
+
 class LearnerState(NamedTuple):
     """State of the learner."""
 
     g: jnp.ndarray        # (n_p,) gradient estimate (0 until the window is full)
     window: Window
     moments: Moments      # of window.rows
+    inverse: jnp.ndarray  # (n_z, n_z) about gram_inverse(moments), n_z = n_x + n_p (identity until full)
 
 
 def init(window: int, n_x: int = STATE_DIMS, n_p: int = N_CONTROLS) -> LearnerState:
@@ -131,42 +182,58 @@ def init(window: int, n_x: int = STATE_DIMS, n_p: int = N_CONTROLS) -> LearnerSt
     ``n_x``, ``n_p``: :func:`dims`)."""
     z = lambda *shape: jnp.zeros(shape, jnp.float64)  # noqa: E731
     row = 2 * n_x + n_p + 1
-    return LearnerState(z(n_p), Window(z(window, row)), Moments(z(row), z(row, row)))
+    return LearnerState(z(n_p), Window(z(window, row)), Moments(z(row), z(row, row)),
+                        jnp.eye(n_x + n_p))
 
 
 def from_window(g, rows) -> LearnerState:
-    """A learner state with gradient ``g`` (8,) and window rows ``rows`` (W, 17)."""
-    return LearnerState(g, Window(rows), moments(rows))
+    """A learner state with gradient ``g`` (n_p,) and a full window ``rows`` (W, 2 n_x + n_p + 1)."""
+    m = moments(rows)
+    n_z = rows.shape[1] - 1 - (rows.shape[1] - 1 - g.shape[0]) // 2
+    return LearnerState(g, Window(rows), m, gram_inverse(m, n_z))
 
 
-def fit(m: Moments, newest, n_z: int, valid=True):
+def fit(m: Moments, newest, n_z: int, valid=True, inverse=None):
     """Least-squares coefficients of the last ``k - n_z`` columns on the first ``n_z``
     (with an intercept), from the rows' moments.
 
-    The centring absorbs the constant column exactly; the regressors are
-    scaled to unit norm before the normal equations are solved by a
-    Cholesky factorisation (:func:`locad_jax.numerics.linalg.spd_solve`): fixed-size,
-    vmappable work whose error (~cond^2 eps, ~1e-8 relative at the collinear
-    strides after a split) is far below the learner's sensitivity.
+    The centring absorbs the constant column exactly. Without ``inverse`` the
+    regressors are scaled to unit norm and the normal equations solved by a
+    Cholesky factorisation (:func:`locad_jax.numerics.linalg.spd_solve`). With it
+    (the learner's :func:`slide_inverse`), ``beta = P M_zy`` refined once,
+    ``beta += P (M_zy - M_zz beta)``: the refinement takes the product's error from
+    ``P``'s to ``||I - P M_zz||`` times that, so the result is as accurate as the
+    direct solve (docs/MODEL.md; ``tests/test_learner_moments.py``). ``P`` is a
+    preconditioner only: derivatives flow through the moments (to first order exactly
+    those of the solve). Either way the error (~cond^2 eps, ~1e-8 relative at the
+    collinear strides after a split) is far below the learner's sensitivity.
 
     Args:
       m: moments of the rows (:class:`Moments`).
       newest: (k,) the newest row (for its residual).
       n_z: static number of regressors.
       valid: () bool; where False (window not yet full) the fit is replaced
-        by a harmless identity system, so that no NaN enters gradients.
+        by a harmless identity system (zero coefficients), so that no NaN enters
+        gradients.
+      inverse: optional (n_z, n_z) approximate inverse of ``m.m2[:n_z, :n_z]``.
 
     Returns:
       ``(beta (n_z, m), intercept (m,), newest residual (m,))``.
     """
     zm, ym = m.mean[:n_z], m.mean[n_z:]
-    var = jnp.diagonal(m.m2)[:n_z]
-    pos = var > 0
-    scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
-    inv = 1.0 / scale         # a product with reciprocals (numerics.portable)
-    lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
-    rhs = jnp.where(valid, m.m2[:n_z, n_z:] * inv[:, None], 0.0)
-    beta = linalg.spd_solve(lhs, rhs) * inv[:, None]
+    if inverse is None:
+        var = jnp.diagonal(m.m2)[:n_z]
+        pos = var > 0
+        scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+        inv = 1.0 / scale         # a product with reciprocals (numerics.portable)
+        lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
+        rhs = jnp.where(valid, m.m2[:n_z, n_z:] * inv[:, None], 0.0)
+        beta = linalg.spd_solve(lhs, rhs) * inv[:, None]
+    else:
+        P = jax.lax.stop_gradient(inverse)
+        Mzz, Mzy = m.m2[:n_z, :n_z], m.m2[:n_z, n_z:]
+        beta = _product(P, Mzy)
+        beta = jnp.where(valid, beta + _product(P, Mzy - _product(Mzz, beta)), 0.0)
     return beta, ym - zm @ beta, (newest[n_z:] - ym) - (newest[:n_z] - zm) @ beta
 
 
@@ -253,10 +320,18 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
     row = jnp.where(keep, old, window_row(s, p_try, s_next, J))
     win = Window(jax.lax.dynamic_update_index_in_dim(state.window.rows, row, pos, 0))
     # moments: slid every stride, computed afresh once the whole window has been replaced
-    mom = refresh(slide(state.moments, old, row, win.rows), win.rows, pos == W - 1)
+    due = pos == W - 1
+    mom = refresh(slide(state.moments, old, row, win.rows), win.rows, due)
     full = i + 1 > W
     n_x = s.shape[0] - 1
-    beta, _, res = fit(mom, row, n_x + p_try.shape[0], full)
+    n_z = n_x + p_try.shape[0]
+    # their regressors' inverse likewise (no derivative: a preconditioner), and afresh
+    # where a step failed; identity until the window is first full
+    stop = jax.lax.stop_gradient
+    P, ok = slide_inverse(stop(state.inverse), stop(state.moments), stop(old), stop(row), n_z, W)
+    P = jnp.where(full, P, state.inverse)
+    P = lazy.when(due | (full & ~ok), lambda m: gram_inverse(m, n_z), P, stop(mom))
+    beta, _, res = fit(mom, row, n_z, full, P)
     g_fit, resid = model_gradient(beta, config.internal_model), res[n_x]
     if config.prediction_error_gate:
         thr = params.prediction_error_threshold
@@ -267,7 +342,7 @@ def update(state: LearnerState, i, s, p_try, s_next, J, keep, params, config):
             g_fit = g_fit * jnp.where(fin, keep, jnp.where(thr > 0, 1.0, 0.0))
         else:
             g_fit = jnp.where(jnp.abs(resid) > thr, 0.0, g_fit)
-    return LearnerState(jnp.where(full, g_fit, state.g), win, mom), resid
+    return LearnerState(jnp.where(full, g_fit, state.g), win, mom, P), resid
 
 
 def _propose(state: LearnerState, inputs, params):

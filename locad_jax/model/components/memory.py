@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from ...numerics import relax as rx, safe
+from ...numerics import portable, relax as rx, safe
 from .. import constants as C
 from ..component import Component, Record
 
@@ -70,10 +70,11 @@ def use(state: MemoryState, p_good, g, p_default, params, last_J=None,
     den = safe.norm(d) * safe.norm(g)
     defined = den > 0
     cos = safe.divide(jnp.dot(d, -g), den)
+    tuning = portable.power(jnp.maximum((1.0 + cos) / 2.0, 0.0), power)  # cos >= -1 - eps
     if relax:
-        tuned = rx.step(cos, relax) * rate * ((1.0 + cos) / 2.0) ** power
+        tuned = rx.step(cos, relax) * rate * tuning
     else:
-        tuned = jnp.where(cos < 0, 0.0, rate * ((1.0 + cos) / 2.0) ** power)
+        tuned = jnp.where(cos < 0, 0.0, rate * tuning)
     r = jnp.where(defined, tuned, rate)
     if last_J is not None:
         if relax:   # last_J = inf before the first stride: the gate is open

@@ -20,6 +20,7 @@ import math
 from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
+from ...numerics import trig
 from ..component import Component
 from ..spec import Spec
 
@@ -41,7 +42,7 @@ def beat_frequency(m: Metronome, t):
     """Beat step frequency at time ``t`` (during the metronome's window)."""
     span = jnp.where(jnp.isfinite(m.end_time), m.end_time - m.start_time, 1.0)
     phase = 2.0 * jnp.pi * m.cycles * (t - m.start_time) / jnp.maximum(span, 1e-12)
-    return m.center_frequency * (1.0 + m.depth * jnp.sin(phase))
+    return m.center_frequency * (1.0 + m.depth * trig.sin(phase))
 
 
 def beating(m: Metronome, t):

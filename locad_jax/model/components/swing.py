@@ -50,6 +50,7 @@ from typing import Annotated, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ...numerics import trig
 from .. import constants as C
 from ..component import Column, Component, Record
 from ..controller import Controls
@@ -81,7 +82,7 @@ class SwingState(NamedTuple):
 
 def init(p_default) -> SwingState:
     """The previous step of a run's first step: the default even step's length."""
-    return SwingState(2.0 * jnp.sin(jnp.asarray(p_default, jnp.float64)[3]))
+    return SwingState(2.0 * trig.sin(jnp.asarray(p_default, jnp.float64)[3]))
 
 
 def added(body: Body, t):
@@ -101,10 +102,10 @@ def land(state: SwingState, controls: Controls, m_swing):
     Returns ``(controls with theta_end realised, new state)``.
     """
     theta_cmd = controls.theta_end
-    s_cmd = jnp.sin(theta_cmd)
+    s_cmd = trig.sin(theta_cmd)
     shortfall = 1.0 - C.FOOT_MASS / m_swing
     s = s_cmd - 0.5 * shortfall * (state.D_prev + 2.0 * s_cmd)
-    theta_e = theta_cmd + (jnp.arcsin(s) - jnp.arcsin(s_cmd))
+    theta_e = theta_cmd + (trig.arcsin(s) - trig.arcsin(s_cmd))
     return controls._replace(theta_end=theta_e), SwingState(2.0 * s)
 
 

@@ -52,6 +52,7 @@ from typing import Annotated, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ...numerics import trig
 from ..spec import Spec
 
 FEATURES = ("midstance_speed", "step_length", "step_time")
@@ -133,7 +134,7 @@ class StateErrorParams(NamedTuple):
 
 def features(outs, midstance):
     """(2, 3) sensed kinematics of the stride's odd and even step (columns :data:`FEATURES`)."""
-    return jnp.stack([midstance[:, 1], 2.0 * jnp.abs(jnp.sin(outs.theta_end)), outs.step_time],
+    return jnp.stack([midstance[:, 1], 2.0 * jnp.abs(trig.sin(outs.theta_end)), outs.step_time],
                      axis=-1)
 
 

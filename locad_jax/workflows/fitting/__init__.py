@@ -22,7 +22,8 @@ Method (also written into ``fit.json``):
   strides, for the group over every participant's strides pooled.
 * **Optimiser.** Adam (``optax.adam``) in a free space: log for parameters
   bounded below by 0 (``params.specs()``), logit of the scaled value for
-  ones bounded on both sides, the value itself otherwise. Every fit unit
+  ones bounded on both sides (of the scaled log where the bounds are positive and a
+  decade or more apart), the value itself otherwise. Every fit unit
   (the group, each participant) and every start runs in one batch; Adam is
   elementwise, so that is exactly independent runs. Multiple starts
   (``starts``: the experiment's values or ``start_values``, and points

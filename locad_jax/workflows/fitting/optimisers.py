@@ -51,7 +51,7 @@ def start_points(z0, starts: int, trs=None) -> np.ndarray:
     offsets = np.linspace(-1, 1, k) if k > 1 else np.array([-1.0])   # of the span, in turn
     for i in range(len(z0)):
         kind = "log" if trs is None else trs[i].kind
-        if kind == "logit":
+        if kind in ("logit", "log-logit"):
             u = (np.arange(k) + 0.5) / k
             pts = np.log(u) - np.log1p(-u)
         elif kind == "log":
@@ -140,6 +140,11 @@ def _unit_losses_np(prob, curves):
                      for c in curves])
 
 
+#: CMA-ES's first step in a bounded parameter's free space (a logit): one step either side
+#: of the middle reaches 12% and 88% of the range; 1 elsewhere (a factor e in log).
+BOUNDED_STEP = 2.0
+
+
 def run_cmaes(prob, pts, U, starts, generations, tol, seed, progress):
     """CMA-ES (``cmaes.CMA``) per unit and start, every candidate of every unit and start
     of a generation simulated as one batch (common random numbers); the best point seen
@@ -148,8 +153,12 @@ def run_cmaes(prob, pts, U, starts, generations, tol, seed, progress):
 
     n = pts.shape[1]
     sigma = max(0.25 * float(np.ptp(pts, axis=0).mean()), 1.0)   # free-space units
+    # a bounded parameter's first steps span most of its range (logit 2: 12%-88% of it)
+    steps = np.array([BOUNDED_STEP if tr.kind in ("logit", "log-logit") else 1.0
+                      for tr in prob.transforms])
+    cov = np.diag(np.maximum(steps / sigma, 1.0) ** 2)
     runs = [(u, k) for u in range(U) for k in range(starts if u == 0 else 1)]
-    opts = [CMA(mean=pts[k].copy(), sigma=float(sigma), seed=seed + 1000 * u + k,
+    opts = [CMA(mean=pts[k].copy(), sigma=float(sigma), cov=cov, seed=seed + 1000 * u + k,
                 population_size=max(4 + int(3 * math.log(n)), 6)) for u, k in runs]
     lam = opts[0].population_size
     best = {u: (np.inf, pts[0].copy(), None) for u in range(U)}
@@ -178,6 +187,7 @@ def run_cmaes(prob, pts, U, starts, generations, tol, seed, progress):
     curve = np.stack([best[u][2] for u in range(U)])
     return Found(zb, loss, curve, converged, generations,
                  {"population_size": lam, "sigma0": float(sigma),
+                  "initial_steps": (sigma * np.sqrt(np.diag(cov))).tolist(),
                   "evaluations_per_generation": len(runs) * lam})
 
 
@@ -189,12 +199,8 @@ def grid_axes(trs, z0, cells: int) -> list:
     u = (np.arange(cells) + 0.5) / cells
     axes = []
     for i, tr in enumerate(trs):
-        if tr.kind == "logit":
-            if tr.lo > 0 and tr.hi / tr.lo >= 10:
-                values = tr.lo * (tr.hi / tr.lo) ** u
-            else:
-                values = tr.lo + (tr.hi - tr.lo) * u
-            axes.append(tr.to_free(values))
+        if tr.kind in ("logit", "log-logit"):      # evenly in the transform's position
+            axes.append(np.log(u) - np.log1p(-u))
         elif tr.kind == "log":
             axes.append(z0[i] + math.log(START_SPAN) * (2 * u - 1))
         else:

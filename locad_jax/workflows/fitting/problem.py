@@ -27,7 +27,7 @@ class Transform(NamedTuple):
     the index of the condition it applies to, -1: all; ``label``: that condition's)."""
 
     name: str
-    kind: str          # "log", "logit" or "identity"
+    kind: str          # "log", "logit", "log-logit" (bounds a decade or more apart) or "identity"
     lo: float | None
     hi: float | None
     condition: int = -1
@@ -42,8 +42,9 @@ class Transform(NamedTuple):
         x = np.asarray(x, float)
         if self.kind == "log":
             return np.log(x - self.lo)
-        if self.kind == "logit":
-            u = (x - self.lo) / (self.hi - self.lo)
+        if self.kind in ("logit", "log-logit"):
+            u = ((np.log(x / self.lo) / np.log(self.hi / self.lo)) if self.kind == "log-logit"
+                 else (x - self.lo) / (self.hi - self.lo))
             return np.log(u) - np.log1p(-u)
         return x
 
@@ -54,12 +55,15 @@ class Transform(NamedTuple):
             return self.lo + jnp.exp(z)
         if self.kind == "logit":
             return self.lo + (self.hi - self.lo) * (1.0 / (1.0 + jnp.exp(-z)))
+        if self.kind == "log-logit":
+            return self.lo * jnp.exp(np.log(self.hi / self.lo) / (1.0 + jnp.exp(-z)))
         return z
 
 
 def transforms(names, bounds: dict | None = None) -> list:
     """One :class:`Transform` per name, from the parameter tree's ranges, or from
-    ``bounds`` ``{name: (lo, hi)}`` (inside the range: a logit on them); ValueError
+    ``bounds`` ``{name: (lo, hi)}`` (inside the range: a logit on them, of the position
+    in log where ``lo > 0`` and ``hi / lo >= 10``, as the grid's cells); ValueError
     names an unknown or non-scalar parameter, or bounds outside its range."""
     known = specs()
     out = []
@@ -81,7 +85,8 @@ def transforms(names, bounds: dict | None = None) -> list:
                 raise ValueError(f"fit bounds {n}={b_lo:g}:{b_hi:g}: need LO < HI inside its "
                                  f"range [{lo}, {hi}]")
             lo, hi = b_lo, b_hi
-        kind = ("logit" if lo is not None and hi is not None else
+        kind = (("log-logit" if lo > 0 and hi / lo >= 10 else "logit")
+                if lo is not None and hi is not None else
                 "log" if lo is not None else "identity")
         out.append(Transform(n, kind, lo, hi))
     unknown = set(bounds or {}) - set(names)

@@ -42,6 +42,7 @@ from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
 
+from ....numerics import trig
 from ...component import Component
 from ...forces import magnitude_active
 from ...spec import Spec
@@ -82,7 +83,7 @@ class FrequencyState(NamedTuple):
 
 def step_frequency(dev: FrequencyExoskeleton, theta_end):
     """Step frequency the device senses from an end-of-stance angle (rad)."""
-    return dev.speed / (2.0 * jnp.sin(jnp.maximum(theta_end, 1e-6)))
+    return dev.speed / (2.0 * trig.sin(jnp.maximum(theta_end, 1e-6)))
 
 
 def assistance(dev: FrequencyExoskeleton, f):

@@ -61,6 +61,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ....numerics import trig
 from ... import constants as C
 from ...component import Column, Component, Record
 from ...forces import magnitude_active
@@ -127,7 +128,7 @@ def first_at_or_after(dev: PeriodicExoskeleton, t):
 def phase_input(e):
     """``f(e) = sin(2 pi e)(1 + cos(2 pi e)) / (4 pi)``: periodic, ``~ e`` near 0."""
     a = 2.0 * jnp.pi * e
-    return jnp.sin(a) * (1.0 + jnp.cos(a)) / (4.0 * jnp.pi)
+    return trig.sin(a) * (1.0 + trig.cos(a)) / (4.0 * jnp.pi)
 
 
 def _sensed(dev: PeriodicExoskeleton, t):

@@ -192,7 +192,9 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                     running.append((b, res, step))
                 done += step
             for b, res, step in pending:
-                rec = jax.device_get(res.records)
+                # copied whole: an operation on a device array (res.stride[0]) would queue
+                # behind the chunk just dispatched and hold the host until it finished
+                rec, stride = jax.device_get((res.records, res.stride))
                 if records is None:
                     records = {name: np.empty((int(sizes.sum()), kept) + v.shape[2:], v.dtype)
                                for name, v in rec.items()}
@@ -202,7 +204,7 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                 if b == 0 and at == 0:
                     restart_clock(bar, "simulating")
                 if b == len(blocks) - 1:
-                    strides.append(np.asarray(res.stride[0]))
+                    strides.append(stride[0])
                     at += len(strides[-1])
             pending = running
     records = {k: v[:n_rows] for k, v in records.items()}

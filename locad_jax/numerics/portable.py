@@ -77,10 +77,5 @@ def _power64(x, p):
     return jnp.where(pos, y, jnp.where(x == 0, jnp.where(p == 0, 1.0, 0.0), jnp.nan))
 
 
-@_power64.defjvp
-def _power_jvp(primals, tangents):
-    (x, p), (dx, dp) = primals, tangents
-    y = _power64(x, p)
-    pos = x > 0
-    dlog = jnp.where(pos, y * _log(jnp.where(pos, x, 1.0)), 0.0)
-    return y, p * _power64(x, p - 1.0) * dx + dlog * dp
+_power64.defjvps(lambda dx, y, x, p: p * _power64(x, p - 1.0) * dx,
+                 lambda dp, y, x, p: jnp.where(x > 0, y * _log(jnp.where(x > 0, x, 1.0)), 0.0) * dp)

@@ -97,11 +97,7 @@ def sincos(x):
     return _sincos(x)
 
 
-@sincos.defjvp
-def _sincos_jvp(primals, tangents):
-    (x,), (dx,) = primals, tangents
-    s, c = sincos(x)
-    return (s, c), (c * dx, -s * dx)
+sincos.defjvps(lambda dx, sc, x: (sc[1] * dx, -sc[0] * dx))
 
 
 def _is_f64(x):
@@ -133,26 +129,10 @@ def _arctan(x):
     return jnp.where(x < 0, -1.0, 1.0) * jnp.where(big, far, near)
 
 
-@jax.custom_jvp
-def _arctan64(x):
-    return _arctan(x)
-
-
-@_arctan64.defjvp
-def _arctan_jvp(primals, tangents):
-    (x,), (dx,) = primals, tangents
-    return _arctan64(x), dx / (1.0 + x * x)
-
-
-@jax.custom_jvp
-def _arcsin64(s):
-    return 2.0 * _arctan(s / (1.0 + jnp.sqrt((1.0 - s) * (1.0 + s))))
-
-
-@_arcsin64.defjvp
-def _arcsin_jvp(primals, tangents):
-    (s,), (ds,) = primals, tangents
-    return _arcsin64(s), ds / jnp.sqrt((1.0 - s) * (1.0 + s))
+_arctan64 = jax.custom_jvp(_arctan)
+_arctan64.defjvps(lambda dx, _, x: dx / (1.0 + x * x))
+_arcsin64 = jax.custom_jvp(lambda s: 2.0 * _arctan(s / (1.0 + jnp.sqrt((1.0 - s) * (1.0 + s)))))
+_arcsin64.defjvps(lambda ds, _, s: ds / jnp.sqrt((1.0 - s) * (1.0 + s)))
 
 
 def arctan(x):

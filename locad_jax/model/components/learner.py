@@ -129,13 +129,18 @@ def _refresh_jvp(primals, tangents):
 SLIDE_TOLERANCE = 1e-6
 
 
-def gram_inverse(m: Moments, n_z: int):
-    """The inverse (n_z, n_z) of the regressors' block ``m.m2[:n_z, :n_z]``, by a
-    Cholesky factorisation of the block scaled to a unit diagonal (zero-variance
-    columns unscaled)."""
+def _scale(m: Moments, n_z: int):
+    """(n_z,) the regressors' root sums of squares about the mean (1 where 0): the
+    scaling to a unit diagonal."""
     var = jnp.diagonal(m.m2)[:n_z]
     pos = var > 0
-    inv = 1.0 / jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+
+
+def gram_inverse(m: Moments, n_z: int):
+    """The inverse (n_z, n_z) of the regressors' block ``m.m2[:n_z, :n_z]``, by a
+    Cholesky factorisation of the block scaled to a unit diagonal (:func:`_scale`)."""
+    inv = 1.0 / _scale(m, n_z)
     lhs = m.m2[:n_z, :n_z] * inv[:, None] * inv[None, :]
     return linalg.cholesky_solve(lhs, jnp.eye(n_z)) * inv[:, None] * inv[None, :]
 
@@ -222,9 +227,7 @@ def fit(m: Moments, newest, n_z: int, valid=True, inverse=None):
     """
     zm, ym = m.mean[:n_z], m.mean[n_z:]
     if inverse is None:
-        var = jnp.diagonal(m.m2)[:n_z]
-        pos = var > 0
-        scale = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 1.0)
+        scale = _scale(m, n_z)
         inv = 1.0 / scale         # a product with reciprocals (numerics.portable)
         lhs = jnp.where(valid, m.m2[:n_z, :n_z] / (scale[:, None] * scale[None, :]), jnp.eye(n_z))
         rhs = jnp.where(valid, m.m2[:n_z, n_z:] * inv[:, None], 0.0)

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .observations import plain
-from .problem import combine, loss_and_grad_jit, losses_jit, split_problem
+from .problem import BOUNDED, combine, loss_and_grad_jit, losses_jit, split_problem
 
 
 METHOD = ("Adam (optax.adam) on the mean squared difference between the observed step "
@@ -51,7 +51,7 @@ def start_points(z0, starts: int, trs=None) -> np.ndarray:
     offsets = np.linspace(-1, 1, k) if k > 1 else np.array([-1.0])   # of the span, in turn
     for i in range(len(z0)):
         kind = "log" if trs is None else trs[i].kind
-        if kind in ("logit", "log-logit"):
+        if kind in BOUNDED:
             u = (np.arange(k) + 0.5) / k
             pts = np.log(u) - np.log1p(-u)
         elif kind == "log":
@@ -154,7 +154,7 @@ def run_cmaes(prob, pts, U, starts, generations, tol, seed, progress):
     n = pts.shape[1]
     sigma = max(0.25 * float(np.ptp(pts, axis=0).mean()), 1.0)   # free-space units
     # a bounded parameter's first steps span most of its range (logit 2: 12%-88% of it)
-    steps = np.array([BOUNDED_STEP if tr.kind in ("logit", "log-logit") else 1.0
+    steps = np.array([BOUNDED_STEP if tr.kind in BOUNDED else 1.0
                       for tr in prob.transforms])
     cov = np.diag(np.maximum(steps / sigma, 1.0) ** 2)
     runs = [(u, k) for u in range(U) for k in range(starts if u == 0 else 1)]
@@ -199,7 +199,7 @@ def grid_axes(trs, z0, cells: int) -> list:
     u = (np.arange(cells) + 0.5) / cells
     axes = []
     for i, tr in enumerate(trs):
-        if tr.kind in ("logit", "log-logit"):      # evenly in the transform's position
+        if tr.kind in BOUNDED:      # evenly in the transform's position
             axes.append(np.log(u) - np.log1p(-u))
         elif tr.kind == "log":
             axes.append(z0[i] + math.log(START_SPAN) * (2 * u - 1))

@@ -22,6 +22,10 @@ from .curves import CHANNELS, TARGETS, channels, population_curve
 from .observations import CONDITION_INDEX, STEP_LENGTHS
 
 
+#: The transforms of parameters bounded on both sides (a logit of their position).
+BOUNDED = ("logit", "log-logit")
+
+
 class Transform(NamedTuple):
     """A fitted parameter's map to and from the optimiser's free space (``condition``:
     the index of the condition it applies to, -1: all; ``label``: that condition's)."""
@@ -42,7 +46,7 @@ class Transform(NamedTuple):
         x = np.asarray(x, float)
         if self.kind == "log":
             return np.log(x - self.lo)
-        if self.kind in ("logit", "log-logit"):
+        if self.kind in BOUNDED:
             u = ((np.log(x / self.lo) / np.log(self.hi / self.lo)) if self.kind == "log-logit"
                  else (x - self.lo) / (self.hi - self.lo))
             return np.log(u) - np.log1p(-u)

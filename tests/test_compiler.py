@@ -53,7 +53,7 @@ def test_the_model_s_programs_use_no_cpu_dependent_library_or_estimate(monkeypat
     LAPACK (scipy's OpenBLAS picks kernels, and so rounding, by CPU), no ``rsqrt``
     (XLA's float64 ``rsqrt`` is a hardware estimate plus Newton steps on AVX-512 CPUs)
     and no function of the C library (XLA calls it for float64 sine, cosine, arctangent,
-    logarithm and power: numerics/trig.py and portable.power instead)."""
+    logarithm and power: numerics/trig.py, portable.power and portable.normal instead)."""
     from locad_jax.population import simulation
     from locad_jax.workflows import experiments, runner
 
@@ -70,6 +70,6 @@ def test_the_model_s_programs_use_no_cpu_dependent_library_or_estimate(monkeypat
     assert len(texts) == 3
     for text in texts:
         assert "custom-call" not in text and " rsqrt(" not in text
-        for op in (" sine(", " cosine(", " tan(", " atan2(", " log(", " power("):
+        for op in (" sine(", " cosine(", " tan(", " atan2(", " log(", " log-plus-one(", " power("):
             assert op not in text, op
         assert " exponential(" in text      # the inspected text is the model's program

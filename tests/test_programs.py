@@ -77,6 +77,41 @@ def test_an_unreadable_entry_is_compiled_again_and_replaced(cache):
     assert os.path.getsize(cache / entry) > 1000
 
 
+def _two_entries(cache):
+    """Store the 40-stride program and a 41-stride one: (reference bits, their entries)."""
+    reference = jax.device_get(_run())
+    (forty,) = os.listdir(cache)
+    jax.device_get(_run(CONFIG.replace(n_strides=41)))
+    (forty_one,) = set(os.listdir(cache)) - {forty}
+    programs.clear()                           # as a new process
+    return reference, cache / forty, cache / forty_one
+
+
+def test_the_entry_used_most_recently_is_loaded_ahead_and_taken_by_its_call(cache, monkeypatch):
+    reference, forty, forty_one = _two_entries(cache)
+    os.utime(forty_one, (1000, 1000))
+    programs.load_recent("population")
+    assert programs._EARLY[0] == str(forty)
+
+    def no_load(path):
+        raise AssertionError("loaded again although it was loaded ahead")
+
+    monkeypatch.setattr(programs, "_load", no_load)
+    assert _same(reference, jax.device_get(_run()))
+    assert programs._EARLY == [None, None]
+    programs.load_recent("population")          # loaded in this process already: nothing
+    assert programs._EARLY == [None, None]
+
+
+def test_an_entry_loaded_ahead_for_another_call_is_forgotten(cache):
+    reference, forty, forty_one = _two_entries(cache)
+    os.utime(forty, (1000, 1000))
+    programs.load_recent("population")
+    assert programs._EARLY[0] == str(forty_one)
+    assert _same(reference, jax.device_get(_run()))
+    assert programs._EARLY == [None, None]
+
+
 def test_the_entries_used_least_recently_go_first(tmp_path):
     for i, name in enumerate(("old.pkl", "used.pkl", "new.pkl")):
         (tmp_path / name).write_bytes(b"x" * 100)

@@ -87,3 +87,15 @@ def test_a_large_population_on_two_host_devices_does_not_hang():
         pytest.fail("1,024 participants on 2 host devices did not finish in 240 s (hang)")
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["2", "0", "True"]
+
+
+def test_the_runner_copies_a_chunk_s_rows_into_its_own_pages():
+    dst = runner.host_array((6, 5, 2), np.float64)
+    assert dst.shape == (6, 5, 2) and dst.dtype == np.float64 and dst.flags.writeable
+    dst[:] = -1.0
+    x = jax.numpy.arange(24.0).reshape(4, 3, 2)
+    runner.copy_rows(dst, x, 1, 2)
+    np.testing.assert_array_equal(dst[1:5, 2:5], np.asarray(x))
+    assert (dst[0] == -1).all() and (dst[5] == -1).all() and (dst[:, :2] == -1).all()
+    assert runner.host_array((0, 3), bool).shape == (0, 3)
+    assert runner.host_array((2, 3), bool).dtype == bool

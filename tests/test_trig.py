@@ -93,3 +93,40 @@ def test_power_special_values_and_derivatives():
     assert float(dx) == pytest.approx(10 * 0.5 ** 9, rel=1e-14)
     assert float(dp) == pytest.approx(0.5 ** 10 * math.log(0.5), rel=1e-14)
     np.testing.assert_array_equal(jax.grad(portable.power, argnums=(0, 1))(0.0, 10.0), [0.0, 0.0])
+
+
+def test_inverse_error_function_is_within_eight_ulp_of_scipy_s():
+    """Giles's double-precision polynomials are accurate to about 2 ulp over their three
+    ranges; Horner's rule in ``w`` adds up to about one rounding per significant term and
+    the logarithm's ulp enters ``w`` (relative), of which erfinv takes at most half: a few
+    ulp, against scipy's (Boost's) erfinv, itself within about 2 ulp. Measured: 5."""
+    from scipy import special
+
+    x = np.concatenate([np.linspace(-1, 1, 200_001)[1:-1], 1 - np.logspace(-16, -1, 2000),
+                        np.logspace(-300, -1, 2000)])
+    got = np.asarray(portable.erf_inv(jnp.asarray(x)))
+    want = special.erfinv(x)
+    assert np.max(np.abs(got - want) / np.spacing(np.abs(want))) <= 8
+
+
+def test_inverse_error_function_special_values_and_symmetry():
+    got = np.asarray(portable.erf_inv(jnp.asarray([-1.0, 1.0, 1.5, -2.0, 0.0, np.nan])))
+    np.testing.assert_array_equal(got, [-np.inf, np.inf, np.nan, np.nan, 0.0, np.nan])
+    x = jnp.asarray(np.linspace(0, 1, 1001)[1:-1])
+    np.testing.assert_array_equal(np.asarray(portable.erf_inv(-x)), -np.asarray(portable.erf_inv(x)))
+
+
+def test_normal_draws_are_jax_s_uniforms_through_the_portable_inverse():
+    """The same uniform draws as ``jax.random.normal`` (a seed keeps its meaning): each
+    draw within XLA's own erf_inv error of JAX's (up to ~6,000 ulp near the tails, where
+    XLA forms 1 - x^2 before its log1p), and standard normal in distribution: mean and
+    variance of 200,000 draws within 5 standard errors."""
+    key = jax.random.key(7)
+    z = np.asarray(portable.normal(key, (200_000,)))
+    ref = np.asarray(jax.random.normal(key, (200_000,)))
+    assert np.max(np.abs(z - ref) / np.maximum(np.abs(ref), 1e-3)) < 1e-11
+    assert abs(z.mean()) < 5 / math.sqrt(z.size)
+    assert abs(z.var() - 1) < 5 * math.sqrt(2 / z.size)
+    t = np.asarray(portable.truncated_normal(key, -0.5, 2.0, (20_000,)))
+    assert t.min() > -0.5 and t.max() < 2.0 and np.isfinite(t).all()
+    assert portable.normal(key, (3,), jnp.float32).dtype == jnp.float32

@@ -17,6 +17,7 @@ from locad_jax.workflows import sweep
 from locad_jax.workflows import variability as va
 from locad_jax.model.params import flat_params
 from locad_jax import participant_keys
+from locad_jax.numerics import portable
 
 
 def _draws(exp, n, first=0, seed=0, **overrides):
@@ -151,7 +152,7 @@ def test_legacy_uniform_varied_and_learning_rate_spread_keep_their_numbers():
     u = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 1_000_003)))(keys)
     np.testing.assert_array_equal(_draws(e, 5)[name], np.asarray(lo + (hi - lo) * u))
     i = ex.get("interference-tatbta")
-    z = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1_000_001)))(keys)
+    z = jax.vmap(lambda k: portable.normal(jax.random.fold_in(k, 1_000_001)))(keys)
     np.testing.assert_array_equal(_draws(i, 5)["learning_rate"],
                                   np.asarray(1.2e-4 * (1.0 + 0.25 * z)))
     assert i.varied_names == ("learning_rate",)

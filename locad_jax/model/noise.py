@@ -13,6 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..numerics import portable
+
 N_DRAWS = 14
 
 
@@ -57,10 +59,10 @@ def draw(key, stride, n_extra: int = 0) -> Noise:
     """The draws of one stride (0-based index) from a participant's key (``n_extra``:
     static size of the ``extra`` stream, 0: None)."""
     k = jax.random.fold_in(key, stride)
-    z = from_flat(jax.random.normal(k, (N_DRAWS,)))
+    z = from_flat(portable.normal(k, (N_DRAWS,)))
     if not n_extra:
         return z
-    return z._replace(extra=jax.random.normal(jax.random.fold_in(k, EXTRA_TAG), (n_extra,)))
+    return z._replace(extra=portable.normal(jax.random.fold_in(k, EXTRA_TAG), (n_extra,)))
 
 
 def draw_many(key, n_strides: int, start: int = 0, n_extra: int = 0) -> Noise:

@@ -95,8 +95,10 @@ def call(jitted, name: str, args: tuple, static: dict, cacheable: bool = True):
     if program is None:
         path = os.path.join(where, f"{name}-{k[:32]}.pkl")
         try:
-            with open(path, "rb") as f:
-                program = serialize_executable.deserialize_and_load(*pickle.load(f))
+            early = _EARLY[:]
+            if early[0] is not None and os.path.basename(early[0]).startswith(f"{name}-"):
+                _EARLY[:] = [None, None]          # taken, or not the one this call needs
+            program = early[1].result() if early[0] == path else _load(path)
             os.utime(path)                    # used now (the trim keeps it)
         except Exception:    # absent, partly written by a killed process, another jaxlib's
             program, fresh = _compile(jitted, args, static)
@@ -105,6 +107,41 @@ def call(jitted, name: str, args: tuple, static: dict, cacheable: bool = True):
                 trim(where)
         _LOADED[k] = program
     return program(*args)
+
+
+def _load(path: str):
+    """The program stored at ``path``."""
+    from jax.experimental import serialize_executable
+
+    with open(path, "rb") as f:
+        return serialize_executable.deserialize_and_load(*pickle.load(f))
+
+
+#: The program being loaded ahead of its call (:func:`load_recent`): ``[path, Future]``.
+_EARLY: list = [None, None]
+
+
+def load_recent(name: str) -> None:
+    """Start loading, in a thread of its own, the entry named ``name`` used most recently
+    (a command run again calls the same program), while the caller prepares the call;
+    :func:`call` takes it if its key matches and forgets it otherwise. The loading
+    (about half a second for the population program) runs mostly outside the GIL."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    where = _FOLDER[0]
+    try:
+        entries = [os.path.join(where, f) for f in os.listdir(where)
+                   if f.startswith(f"{name}-") and f.endswith(".pkl")]
+    except (OSError, TypeError):
+        return
+    if not entries:
+        return
+    path = max(entries, key=os.path.getmtime)
+    if path == _EARLY[0] or path in {os.path.join(where, f"{name}-{k[:32]}.pkl") for k in _LOADED}:
+        return
+    pool = ThreadPoolExecutor(1)
+    _EARLY[:] = [path, pool.submit(_load, path)]
+    pool.shutdown(wait=False)
 
 
 #: A compile option that changes no code (a GPU option, on any backend): the program gets a

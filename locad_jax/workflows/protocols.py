@@ -171,6 +171,8 @@ def noisy_knots(protocol: Protocol, key):
     import jax
     import jax.numpy as jnp
 
+    from ..numerics import portable
+
     rec = protocol.noise
     base = protocol.knots()
     L = protocol.leg_length
@@ -178,7 +180,7 @@ def noisy_knots(protocol: Protocol, key):
     tn = _noise_times(base, rec, L)
     b1 = np.interp(tn, base[:, 0], base[:, 1])
     b2 = np.interp(tn, base[:, 0], base[:, 2])
-    z = jax.random.normal(key, tn.shape) * (rec.sd_mps / su)
+    z = portable.normal(key, tn.shape) * (rec.sd_mps / su)
     z = z.at[:2].set(0.0).at[-2:].set(0.0)
     v1 = jnp.asarray(b1) + z
     if rec.max_accel is not None:

@@ -7,6 +7,7 @@ and returns the per-stride records as numpy arrays. A participant's numbers
 are bitwise the same whatever the population size or chunking.
 """
 
+import mmap
 import time
 from typing import NamedTuple
 
@@ -17,6 +18,7 @@ from ..model import constants as C
 from ..model.config import Config
 from ..model.params import Params, broadcast, flat_params
 from ..model.schedule import BeltSchedule
+from ..numerics import programs
 from ..population.inputs import check_run
 from ..population.simulation import init_population_carry, simulate_population
 from ..population.streams import participant_keys, take_keys
@@ -106,6 +108,31 @@ def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
     return ok[-1] if ok and ok[-1] >= min(n, 50) else n
 
 
+def host_array(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised numpy array of ``shape`` in pages of its own (an anonymous memory
+    map, ordinary pages). numpy marks its large arrays for transparent huge pages; where
+    the kernel must compact memory to find one at the first touch (``defrag`` ``madvise``,
+    Linux's default) that first touch stalled, a second for a fresh run's records
+    (docs/PERFORMANCE.md)."""
+    dtype = np.dtype(dtype)
+    n = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if n == 0 or not hasattr(mmap, "MAP_PRIVATE"):
+        return np.empty(shape, dtype)
+    return np.frombuffer(mmap.mmap(-1, n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS),
+                         dtype).reshape(shape)
+
+
+
+
+def copy_rows(dst: np.ndarray, x: jax.Array, row: int, col: int) -> None:
+    """Copy ``x`` (R, C, ...) into ``dst[row:row + R, col:col + C]``, shard by shard: each
+    shard's buffer read in place (on CPU, no copy), not first gathered into one array."""
+    for shard in x.addressable_shards:
+        r = shard.index[0].start or 0
+        part = np.asarray(shard.data)
+        dst[row + r:row + r + part.shape[0], col:col + part.shape[1]] = part
+
+
 def device_groups(blocks: list) -> list:
     """Blocks run together, one per local device: with D devices, D consecutive blocks of
     one size form one call (the small ones padded with copies of the first small block),
@@ -155,6 +182,7 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
     """
     from tqdm import tqdm
 
+    programs.load_recent("population")          # while the rows and carries are made
     n_rows = keys.shape[0]
     chunk = chunk_size(n_strides, record_every)
     static = Config(n_strides=chunk, record=record, record_every=min(record_every, chunk),
@@ -192,19 +220,18 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
                     running.append((b, res, step))
                 done += step
             for b, res, step in pending:
-                # copied whole: an operation on a device array (res.stride[0]) would queue
-                # behind the chunk just dispatched and hold the host until it finished
-                rec, stride = jax.device_get((res.records, res.stride))
                 if records is None:
-                    records = {name: np.empty((int(sizes.sum()), kept) + v.shape[2:], v.dtype)
-                               for name, v in rec.items()}
-                for name, v in rec.items():
-                    records[name][starts[b]:starts[b] + sizes[b], at:at + v.shape[1]] = v
+                    records = {name: host_array((int(sizes.sum()), kept) + v.shape[2:], v.dtype)
+                               for name, v in res.records.items()}
+                for name, v in res.records.items():
+                    copy_rows(records[name], v, starts[b], at)
                 bar.update(int(real[b]) * step)
                 if b == 0 and at == 0:
                     restart_clock(bar, "simulating")
                 if b == len(blocks) - 1:
-                    strides.append(stride[0])
+                    # read on the host: an operation on the device array (res.stride[0])
+                    # would queue behind the chunk just dispatched and hold the host
+                    strides.append(np.asarray(res.stride)[0])
                     at += len(strides[-1])
             pending = running
     records = {k: v[:n_rows] for k, v in records.items()}

@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.params import specs
-from ..numerics import compiler
+from ..numerics import compiler, portable
 from ..population.streams import stream_key
 
 KINDS = ("lognormal", "normal", "truncnormal", "uniform")
@@ -251,7 +251,7 @@ def _draw(keys, nominal, name, dist, spec_lo, spec_hi):
     if dist.kind == "uniform":
         u = jax.vmap(lambda k: jax.random.uniform(k, dtype=jnp.float64))(ks)
         return dist.lo + (dist.hi - dist.lo) * u
-    z = jax.vmap(lambda k: jax.random.normal(k, dtype=jnp.float64))(ks)
+    z = jax.vmap(portable.normal)(ks)
     if dist.kind == "lognormal":
         s = math.sqrt(math.log1p(dist.scale ** 2))
         return nominal * jnp.exp(s * z - 0.5 * s * s)
@@ -263,7 +263,7 @@ def _draw(keys, nominal, name, dist, spec_lo, spec_hi):
     safe = jnp.where(sd > 0, sd, 1.0)
     a = -jnp.inf if lo is None else (lo - nominal) / safe
     b = jnp.inf if hi is None else (hi - nominal) / safe
-    t = jax.vmap(lambda k: jax.random.truncated_normal(k, a, b, dtype=jnp.float64))(ks)
+    t = jax.vmap(lambda k: portable.truncated_normal(k, a, b))(ks)
     x = jnp.clip(nominal + sd * t, -jnp.inf if lo is None else lo,
                  jnp.inf if hi is None else hi)
     return jnp.where(sd > 0, x, nominal)

@@ -85,13 +85,14 @@ class Experiment(NamedTuple):
         import jax.numpy as jnp
 
         from ...model.params import flat_params, replace_params
+        from ...numerics import portable
         from ...population import streams
         from .. import variability as va
 
         params = self.params(**overrides)
         dists = {k: v for k, v in self.varied.items() if isinstance(v, va.Dist)}
         if self.learning_rate_spread and "learning_rate" not in dists:
-            z = jax.vmap(jax.random.normal)(streams.stream_keys(keys, "learning_rate_spread"))
+            z = jax.vmap(portable.normal)(streams.stream_keys(keys, "learning_rate_spread"))
             params = params._replace(
                 learning_rate=jnp.asarray(params.learning_rate) * (1.0 + self.learning_rate_spread * z))
         legacy = sorted((k, v) for k, v in self.varied.items() if k not in dists)

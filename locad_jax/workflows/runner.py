@@ -122,8 +122,6 @@ def host_array(shape: tuple, dtype) -> np.ndarray:
                          dtype).reshape(shape)
 
 
-
-
 def copy_rows(dst: np.ndarray, x: jax.Array, row: int, col: int) -> None:
     """Copy ``x`` (R, C, ...) into ``dst[row:row + R, col:col + C]``, shard by shard: each
     shard's buffer read in place (on CPU, no copy), not first gathered into one array."""

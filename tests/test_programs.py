@@ -93,10 +93,11 @@ def test_the_entry_used_most_recently_is_loaded_ahead_and_taken_by_its_call(cach
     programs.load_recent("population")
     assert programs._EARLY[0] == str(forty)
 
-    def no_load(path):
-        raise AssertionError("loaded again although it was loaded ahead")
+    def no_load(*args):
+        raise AssertionError("loaded or compiled again although it was loaded ahead")
 
     monkeypatch.setattr(programs, "_load", no_load)
+    monkeypatch.setattr(programs, "_compile", no_load)     # not the fallback either
     assert _same(reference, jax.device_get(_run()))
     assert programs._EARLY == [None, None]
     programs.load_recent("population")          # loaded in this process already: nothing

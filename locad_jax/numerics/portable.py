@@ -145,8 +145,12 @@ def normal(key, shape=(), dtype=jnp.float64):
     bits on every machine. Other dtypes: ``jax.random.normal``."""
     if jnp.dtype(dtype) != jnp.float64:
         return jax.random.normal(key, shape, dtype)
-    lo = np.nextafter(-1.0, 0.0)
-    return math.sqrt(2.0) * erf_inv(jax.random.uniform(key, shape, jnp.float64, lo, 1.0))
+    return _through_erf_inv(key, shape, np.nextafter(-1.0, 0.0), 1.0)
+
+
+def _through_erf_inv(key, shape, lo, hi):
+    """``sqrt(2) erf_inv(u)`` of uniform draws ``u`` on [``lo``, ``hi``), float64."""
+    return math.sqrt(2.0) * erf_inv(jax.random.uniform(key, shape, jnp.float64, lo, hi))
 
 
 def truncated_normal(key, lower, upper, shape=None, dtype=jnp.float64):
@@ -159,6 +163,6 @@ def truncated_normal(key, lower, upper, shape=None, dtype=jnp.float64):
         shape = jnp.broadcast_shapes(lower.shape, upper.shape)
     a = jax.scipy.special.erf(lower / math.sqrt(2.0))
     b = jax.scipy.special.erf(upper / math.sqrt(2.0))
-    z = math.sqrt(2.0) * erf_inv(jax.random.uniform(key, shape, jnp.float64, a, b))
+    z = _through_erf_inv(key, shape, a, b)
     return jnp.clip(z, jnp.nextafter(jax.lax.stop_gradient(lower), jnp.inf),
                     jnp.nextafter(jax.lax.stop_gradient(upper), -jnp.inf))

@@ -129,10 +129,12 @@ def load_recent(name: str) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     where = _FOLDER[0]
+    if where is None:
+        return
     try:
         entries = [os.path.join(where, f) for f in os.listdir(where)
                    if f.startswith(f"{name}-") and f.endswith(".pkl")]
-    except (OSError, TypeError):
+    except OSError:
         return
     if not entries:
         return

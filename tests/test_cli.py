@@ -104,3 +104,20 @@ def test_locad_run_on_two_cpu_devices_gives_the_same_table(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "locad_jax.cli", *args, "--devices", "0"],
                          env=env, capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "devices=0" in bad.stderr
+
+
+def test_the_command_s_arrays_are_in_ordinary_pages():
+    """``locad`` turns numpy's transparent huge pages off for its process (they stalled the
+    table's first touches), unless the user sets ``NUMPY_MADVISE_HUGEPAGE``."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import locad_jax.cli, numpy; core = getattr(numpy, '_core', None) or numpy.core; "
+             "print(core.multiarray._set_madvise_hugepage(True))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    for given, expect in ((None, "False"), ("1", "True")):
+        run_env = env if given is None else {**env, "NUMPY_MADVISE_HUGEPAGE": given}
+        out = subprocess.run([sys.executable, "-c", probe], env=run_env, capture_output=True,
+                             text=True, check=True)
+        assert out.stdout.split() == [expect], out.stderr

@@ -6,6 +6,7 @@ imported; this process (one device) computes the reference.
 """
 
 import json
+import mmap
 import os
 import subprocess
 import sys
@@ -99,3 +100,42 @@ def test_the_runner_copies_a_chunk_s_rows_into_its_own_pages():
     assert (dst[0] == -1).all() and (dst[5] == -1).all() and (dst[:, :2] == -1).all()
     assert runner.host_array((0, 3), bool).shape == (0, 3)
     assert runner.host_array((2, 3), bool).dtype == bool
+
+
+def test_reserved_memory_is_handed_out_in_disjoint_arrays_then_let_go():
+    runner.reserve(3 * 4096)
+    a = runner.host_array((100,), np.float64)          # 800 bytes, then 832 with alignment
+    b = runner.host_array((10, 3), bool)
+    assert not np.shares_memory(a, b)
+    assert _owner(a) is _owner(b) and a.flags.writeable and b.flags.writeable
+    a[:] = 1.0
+    b[:] = True
+    assert (a == 1.0).all() and b.all()
+    c = runner.host_array((4096,), np.float64)         # more than is left: its own pages
+    assert _owner(c) is not _owner(a) and runner._RESERVED[0] is None
+    runner.reserve(4096)
+    runner.reserve(1024)                               # that much already reserved: kept
+    first = runner._RESERVED[0]
+    assert first is not None and runner._RESERVED[2] == 4096
+    runner.release()
+    assert runner._RESERVED[0] is None
+    assert _owner(runner.host_array((8,), np.float64)) is not first.result()
+
+
+def test_the_records_memory_reserved_is_what_the_run_keeps():
+    rec = ("J", "theta_end", "p_good", "fallen")       # 8 + 16 + 64 + 1 bytes per stride
+    assert runner.record_bytes(rec, 32, 10) == 32 * 10 * 89 + 64 * 4
+    res = runner.run_population(participant_keys(0, 3), Params(), CLASSIC_SPLIT_BELT.schedule(),
+                                20, record=rec)
+    assert runner._RESERVED[0] is None                 # let go after the run
+    assert {k: v.shape for k, v in res.records.items()} == {
+        "J": (3, 20), "theta_end": (3, 20, 2), "p_good": (3, 20, 8), "fallen": (3, 20)}
+    owners = {id(_owner(v)) for v in res.records.values()}
+    assert len(owners) == 1 and isinstance(_owner(res.records["J"]), mmap.mmap)   # one reserve
+
+
+def _owner(a):
+    """The object that owns an array's memory (the end of its chain of bases)."""
+    while isinstance(a, np.ndarray) and a.base is not None:
+        a = a.base
+    return a.obj if isinstance(a, memoryview) else a

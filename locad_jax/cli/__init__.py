@@ -26,8 +26,15 @@ are imported only by the commands that simulate, so ``locad experiments`` and
 ``locad --help`` start at once. JAX's persistent compilation cache and the cache of
 the model's programs (:mod:`locad_jax.numerics.programs`) are on
 (``$XDG_CACHE_HOME/locad_jax/{jax,programs}``, else under ``~/.cache/locad_jax``) unless
-``--no-compile-cache`` or ``LOCAD_NO_COMPILE_CACHE=1``.
+``--no-compile-cache`` or ``LOCAD_NO_COMPILE_CACHE=1``. The command's arrays are in
+ordinary pages (``NUMPY_MADVISE_HUGEPAGE=0`` unless set: numpy's transparent huge pages
+stalled the table's first touches where the kernel compacts memory for them;
+docs/PERFORMANCE.md).
 """
+
+import os
+
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")       # read when numpy is imported
 
 from .arguments import parse_sets
 from .main import main, parser

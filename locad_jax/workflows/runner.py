@@ -8,7 +8,9 @@ are bitwise the same whatever the population size or chunking.
 """
 
 import mmap
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -17,6 +19,7 @@ import numpy as np
 from ..model import constants as C
 from ..model.config import Config
 from ..model.params import Params, broadcast, flat_params
+from ..model.records import declared
 from ..model.schedule import BeltSchedule
 from ..numerics import programs
 from ..population.inputs import check_run
@@ -100,7 +103,12 @@ def add_varied_columns(df, params: Params, names, rows=None):
     return df
 
 
-def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
+#: Most strides per chunk; each chunk is one call per block, and fewer, longer chunks ran
+#: faster (docs/PERFORMANCE.md).
+CHUNK_STRIDES = 1000
+
+
+def chunk_size(n: int, multiple: int = 1, target: int = CHUNK_STRIDES) -> int:
     """Strides per chunk: the largest divisor of ``n`` up to ``target`` that is a
     multiple of ``multiple`` (so every chunk has one shape); ``n`` if none is
     large enough."""
@@ -110,16 +118,77 @@ def chunk_size(n: int, multiple: int = 1, target: int = 500) -> int:
 
 def host_array(shape: tuple, dtype) -> np.ndarray:
     """An uninitialised numpy array of ``shape`` in pages of its own (an anonymous memory
-    map, ordinary pages). numpy marks its large arrays for transparent huge pages; where
-    the kernel must compact memory to find one at the first touch (``defrag`` ``madvise``,
-    Linux's default) that first touch stalled, a second for a fresh run's records
-    (docs/PERFORMANCE.md)."""
+    map, ordinary pages), taken from the memory :func:`reserve` faulted in while it lasts.
+    numpy marks its large arrays for transparent huge pages; where the kernel must compact
+    memory to find one at the first touch (``defrag`` ``madvise``, Linux's default) that
+    first touch stalled, a second for a fresh run's records (docs/PERFORMANCE.md)."""
     dtype = np.dtype(dtype)
     n = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     if n == 0 or not hasattr(mmap, "MAP_PRIVATE"):
         return np.empty(shape, dtype)
-    return np.frombuffer(mmap.mmap(-1, n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS),
-                         dtype).reshape(shape)
+    with _RESERVED_LOCK:
+        future, used, _ = _RESERVED
+        if future is not None:
+            buf = future.result()
+            if used + n <= len(buf):
+                _RESERVED[1] = used + -(-n // 64) * 64
+                return np.frombuffer(buf, dtype, n // dtype.itemsize, used).reshape(shape)
+            _RESERVED[:] = [None, 0, 0]            # too small for what is asked: let it go
+    return np.frombuffer(_mapped(n), dtype).reshape(shape)
+
+
+#: Host memory being faulted in for a run's records (:func:`reserve`):
+#: ``[Future of the memory map, bytes handed out, bytes asked for]``.
+_RESERVED: list = [None, 0, 0]
+_RESERVED_LOCK = threading.Lock()
+
+
+def _mapped(nbytes: int, touch: bool = False) -> mmap.mmap:
+    """``nbytes`` of anonymous memory; ``touch``: every page written once (faulted in)."""
+    buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    if touch:
+        np.frombuffer(buf, np.uint8)[::mmap.PAGESIZE] = 0      # numpy lets go of the GIL
+    return buf
+
+
+def reserve(nbytes: int) -> None:
+    """Map ``nbytes`` of host memory and fault its pages in, in a thread of its own, for
+    :func:`host_array` to hand out: a fresh process's first touch of its records' memory
+    then happens while its program loads, not while the devices compute. Nothing if that
+    much is already being reserved."""
+    if nbytes <= 0 or not hasattr(mmap, "MAP_PRIVATE"):
+        return
+    with _RESERVED_LOCK:
+        if _RESERVED[0] is not None and _RESERVED[1] == 0 and _RESERVED[2] >= nbytes:
+            return
+        pool = ThreadPoolExecutor(1)
+        _RESERVED[:] = [pool.submit(_mapped, nbytes, True), 0, nbytes]
+        pool.shutdown(wait=False)
+
+
+def release() -> None:
+    """Let go of what :func:`reserve` faulted in and no array took."""
+    with _RESERVED_LOCK:
+        _RESERVED[:] = [None, 0, 0]
+
+
+def record_bytes(record, rows: int, kept: int) -> int:
+    """Host bytes of the records ``record`` (names) of ``rows`` rows x ``kept`` strides."""
+    itemsize = np.dtype(jax.numpy.zeros(0).dtype).itemsize
+    specs = declared()
+    record = record or ()
+    per = sum(int(np.prod(specs[r].shape, dtype=np.int64))
+              * (1 if specs[r].dtype == "bool" else itemsize) for r in record if r in specs)
+    return rows * kept * per + 64 * len(record)
+
+
+def prefetch(n_rows: int, n_strides: int, record, record_every: int = 1) -> None:
+    """Start, in threads, what a run of ``n_rows`` x ``n_strides`` needs first: the
+    population program used last, loaded (:func:`locad_jax.numerics.programs.load_recent`),
+    and its records' memory, faulted in (:func:`reserve`). Returns at once."""
+    programs.load_recent("population")
+    rows = sum(len(ix) for ix in device_groups(block_index(n_rows, jax.local_device_count())))
+    reserve(record_bytes(record, rows, -(-n_strides // record_every)))
 
 
 def copy_rows(dst: np.ndarray, x: jax.Array, row: int, col: int) -> None:
@@ -178,9 +247,18 @@ def run_population(keys, params: Params, schedule: BeltSchedule, n_strides: int,
       config: further static :class:`Config` changes (an experiment's
         ``config``: the components it selects, switches).
     """
+    n_rows = keys.shape[0]
+    prefetch(n_rows, n_strides, record, record_every)     # while the rows and carries are made
+    try:
+        return _run_population(keys, params, schedule, n_strides, record, record_every,
+                               progress, config)
+    finally:
+        release()
+
+
+def _run_population(keys, params, schedule, n_strides, record, record_every, progress, config):
     from tqdm import tqdm
 
-    programs.load_recent("population")          # while the rows and carries are made
     n_rows = keys.shape[0]
     chunk = chunk_size(n_strides, record_every)
     static = Config(n_strides=chunk, record=record, record_every=min(record_every, chunk),
@@ -268,8 +346,9 @@ def run_keys(exp: Experiment, keys, n_strides: int | None = None,
              record=TABLE_RECORDS) -> PopulationRun:
     """:func:`run` for the participants of any keys (P,) (for example several seeds'
     participants in one population); arguments as :func:`run`."""
-    params, schedule = exp.population(keys, **(overrides or {}))
     record = tuple(record) + tuple(r for r in exp.records if r not in record)
+    prefetch(keys.shape[0], n_strides or exp.n_strides, record)   # while the rows are drawn
+    params, schedule = exp.population(keys, **(overrides or {}))
     res = run_population(keys, params, schedule, n_strides or exp.n_strides, record,
                          progress=progress, config=exp.config)
     return res._replace(varied=exp.varied_names)

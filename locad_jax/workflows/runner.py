@@ -174,7 +174,7 @@ def release() -> None:
 
 def record_bytes(record, rows: int, kept: int) -> int:
     """Host bytes of the records ``record`` (names) of ``rows`` rows x ``kept`` strides."""
-    itemsize = np.dtype(jax.numpy.zeros(0).dtype).itemsize
+    itemsize = np.dtype(jax.dtypes.canonicalize_dtype(np.float64)).itemsize
     specs = declared()
     record = record or ()
     per = sum(int(np.prod(specs[r].shape, dtype=np.int64))

@@ -187,8 +187,13 @@ def prefetch(n_rows: int, n_strides: int, record, record_every: int = 1) -> None
     population program used last, loaded (:func:`locad_jax.numerics.programs.load_recent`),
     and its records' memory, faulted in (:func:`reserve`). Returns at once."""
     programs.load_recent("population")
-    rows = sum(len(ix) for ix in device_groups(block_index(n_rows, jax.local_device_count())))
+    rows = sum(len(ix) for ix in _calls(n_rows))
     reserve(record_bytes(record, rows, -(-n_strides // record_every)))
+
+
+def _calls(n_rows: int) -> list:
+    """The rows of each call of a run of ``n_rows`` rows on this host's devices."""
+    return device_groups(block_index(n_rows, jax.local_device_count()))
 
 
 def copy_rows(dst: np.ndarray, x: jax.Array, row: int, col: int) -> None:
@@ -267,7 +272,7 @@ def _run_population(keys, params, schedule, n_strides, record, record_every, pro
     # blocks cut in numpy: no program compiled per population size
     per_row = jax.tree_util.tree_map(np.asarray, broadcast(params, n_rows))
     t, v = np.asarray(schedule.t), np.asarray(schedule.v)
-    calls = device_groups(block_index(n_rows, jax.local_device_count()))
+    calls = _calls(n_rows)
     blocks = [(take_keys(keys, ix), jax.tree_util.tree_map(lambda x: x[ix], per_row),
                BeltSchedule(t[ix], v[ix]) if t.ndim == 2 else schedule)
               for ix in calls]

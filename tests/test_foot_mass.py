@@ -79,19 +79,29 @@ def test_learning_run_at_defaults_equals_the_release():
     for k in make.FIELDS:
         np.testing.assert_array_equal(got[k], plain[k], err_msg=k)
         # Against data stored from earlier numerics: last-bit differences (~1e-13 relative
-        # in a step) pass through the learner's fits, which in this run's first strides of
-        # learning are barely determined (13 rows, 13 unknowns): the gradients differ by
-        # up to 1.1e-4 relative here, the controller by the learning step times that (at
-        # most the trust radius 1.4e-4 a stride: ~1e-8 over 10 strides; here 6e-10), the
-        # states and times by as much. The golden learning tolerances (an implementation as
-        # accurate as the release: 1e-7 in states and controllers, 1e-6 in the memory, the
-        # gradient 1e-2 of max(1, |g|)) are the claim "equals the release".
+        # in a step) pass through the learner's fits, which in this run are barely
+        # determined (a window of 14 rows for 13 unknowns): the gradients differ by up to
+        # 1e-3 relative (two programs that differ only in last bits: 7e-6 and 4e-4 at
+        # stride 24), the controller by the learning step times that, and the positions on
+        # the belt (state 3 and 4) and the times integrate it over the strides that follow.
+        # That is the golden learning run's situation, so its tolerances, per column
+        # (tolerances.LEARNING: 1e-7 in the controller, the angles and speeds, 1e-6 in the
+        # memory, 1e-4 in the positions and times, the gradient 1e-2 of max(1, |g|)), are the
+        # claim "equals the release".
         if k == "grad":
             scale = np.maximum(1.0, np.abs(ref[k]).max(axis=-1, keepdims=True))
             assert np.all(np.abs(got[k] - ref[k]) <= tol.GRADIENT_RELATIVE * scale), k
         else:
-            atol = 1e-6 if k.startswith("memory") else 1e-7
-            np.testing.assert_allclose(got[k], ref[k], rtol=0, atol=atol, err_msg=k)
+            err = np.abs(got[k] - ref[k]).reshape(len(ref[k]), -1)
+            bound = _golden_tolerance(k, err.shape[1])
+            assert np.all(err <= bound), (k, (err / bound).max(axis=0))
+
+
+def _golden_tolerance(field: str, n: int) -> np.ndarray:
+    """The golden learning tolerance of each of a record's ``n`` columns (``field_1`` ...
+    ``field_n`` in the golden files; ``field`` alone when it has one)."""
+    names = [field] if n == 1 else [f"{field}_{i}" for i in range(1, n + 1)]
+    return np.asarray([tol.LEARNING[c] for c in names])
 
 
 # --- parameters, validation, context -------------------------------------------

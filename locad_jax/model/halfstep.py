@@ -235,9 +235,13 @@ def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config,
     seg = functools.partial(_segment, theta1=theta1, belt=belt, schedule=schedule,
                             forces=tuple(forces), config=config, lazy_events=loop == "while")
     if loop == "while":
-        _, state = jax.lax.while_loop(lambda kc: (kc[0] < n_seg) & ~kc[1].done,
-                                      lambda kc: (kc[0] + 1, seg(kc[1], last=kc[0] == n_seg - 1)),
-                                      (jnp.asarray(0, jnp.int32), state))
+        def body(c):
+            k, state = c[0], _unpack(*c[1:])
+            return (k + 1, *_pack(seg(state, last=k == n_seg - 1)))
+
+        out = jax.lax.while_loop(lambda c: (c[0] < n_seg) & ~c[2][..., 1], body,
+                                 (jnp.asarray(0, jnp.int32), *_pack(state)))
+        state = _unpack(*out[1:])
     else:
         state, _ = jax.lax.scan(lambda c, k: (seg(c, last=k == n_seg - 1), None), state,
                                 jnp.arange(n_seg, dtype=jnp.int32))
@@ -255,6 +259,17 @@ class _Segments(NamedTuple):
     dy: jnp.ndarray        # foot displacement so far
     fallen: jnp.ndarray
     done: jnp.ndarray      # reached theta1 (or fell)
+
+
+def _pack(c: _Segments) -> tuple:
+    """The loop's carry as two arrays, (..., 5) floats and (..., 2) flags: a while loop
+    copies each of its initial values into a buffer of its own (one copy each)."""
+    return (jnp.stack([c.theta_c, c.w2_c, c.t_c, c.t_phase, c.dy], axis=-1),
+            jnp.stack([c.fallen, c.done], axis=-1))
+
+
+def _unpack(floats, flags) -> _Segments:
+    return _Segments(*jnp.unstack(floats, axis=-1), *jnp.unstack(flags, axis=-1))
 
 
 def _segment(c: _Segments, theta1, belt, schedule, forces, config, last,

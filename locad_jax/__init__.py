@@ -19,18 +19,23 @@ process: the model is float64 by design (the golden tests' tolerances). Set
 model then computes at the process's precision (float32 unless the process
 enables x64 itself; docs/PERFORMANCE.md, "float32").
 
-Before JAX starts its CPU backend, importing the package also sets two XLA
-options for the process (``XLA_FLAGS``): it turns off XLA's concurrency-optimised
-thunk scheduler (on a CPU it spreads the model's many small kernels over threads,
-and the hand-offs cost more than they gain: docs/PERFORMANCE.md) and, on x86-64,
+Before JAX starts its CPU backend, importing the package also sets three XLA
+options for the process (``XLA_FLAGS``). It has XLA's CPU compiler emit each loop
+that touches less than 1 GB as one kernel (the backend option
+``xla_cpu_small_while_loop_byte_threshold``; XLA's default hoists only the smallest
+loops, and the model's stride loop otherwise runs as hundreds of kernels per stride,
+each dispatched by XLA's runtime: docs/PERFORMANCE.md). It turns off XLA's
+concurrency-optimised thunk scheduler (on a CPU it spreads the model's many small
+kernels over threads, and the hand-offs cost more than they gain). And, on x86-64, it
 limits XLA's code to AVX2 (``--xla_cpu_max_isa=AVX2``): on a CPU with AVX-512, XLA's
 wider vectors fuse multiplies and adds differently, and the numbers differ from an
 AVX2 CPU's after a few dozen strides; limited, they are the same bits
-(docs/SCALING.md). jaxlib ignores this option per program, so it applies to every
-program of the process; on an AVX2 CPU it changes nothing. Only for the JAX versions
-they were measured on, where the flags exist (an unknown flag aborts XLA), and
-never a flag that ``XLA_FLAGS`` already names; ``LOCAD_JAX_NO_XLA_FLAGS=1`` leaves
-``XLA_FLAGS`` alone.
+(docs/SCALING.md). jaxlib ignores these options per program, so they apply to every
+program of the process (on an AVX2 CPU the instruction set changes nothing). Only for
+the JAX versions they were measured on, where the flags exist (an unknown flag aborts
+XLA), and never a flag that ``XLA_FLAGS`` already names; ``LOCAD_JAX_NO_XLA_FLAGS=1``
+leaves ``XLA_FLAGS`` alone. The model's numbers are those of these options (``locad
+selftest`` says whether a machine computes them).
 """
 
 import importlib
@@ -54,6 +59,7 @@ else:
 #: XLA flags set at import (see above), for jaxlib versions in [low, high).
 CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 CPU_ISA_FLAG = "--xla_cpu_max_isa=AVX2"
+CPU_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000"
 _FLAG_JAXLIB = ((0, 5), (0, 11))
 
 
@@ -68,11 +74,12 @@ def _backend_started() -> bool:
 
 
 def _import_flags() -> tuple:
-    """The flags of :data:`CPU_SCHEDULER_FLAG` and :data:`CPU_ISA_FLAG` this machine gets."""
+    """The flags of :data:`CPU_LOOP_FLAG`, :data:`CPU_SCHEDULER_FLAG` and
+    :data:`CPU_ISA_FLAG` this machine gets."""
     import platform
 
     isa = platform.machine().lower() in ("x86_64", "amd64")
-    return (CPU_SCHEDULER_FLAG,) + ((CPU_ISA_FLAG,) if isa else ())
+    return (CPU_LOOP_FLAG, CPU_SCHEDULER_FLAG) + ((CPU_ISA_FLAG,) if isa else ())
 
 
 def _set_xla_flags() -> None:

@@ -34,15 +34,17 @@ def _xla_flags(env):
 @pytest.mark.skipif(not (locad_jax._FLAG_JAXLIB[0]
                          <= tuple(int(v) for v in jax.lib.__version__.split(".")[:2])
                          < locad_jax._FLAG_JAXLIB[1]), reason="jaxlib outside the measured range")
-def test_import_sets_the_scheduler_and_instruction_set_flags_unless_told_otherwise():
+def test_import_sets_the_loop_scheduler_and_instruction_set_flags_unless_told_otherwise():
     base = {"XLA_FLAGS": "", "LOCAD_JAX_NO_XLA_FLAGS": ""}
     ours = " ".join(locad_jax._import_flags())
+    assert ours.startswith(f"{locad_jax.CPU_LOOP_FLAG} {locad_jax.CPU_SCHEDULER_FLAG}")
     if platform.machine().lower() in ("x86_64", "amd64"):
-        assert ours == f"{locad_jax.CPU_SCHEDULER_FLAG} {locad_jax.CPU_ISA_FLAG}"
+        assert ours.endswith(f" {locad_jax.CPU_ISA_FLAG}")
     assert _xla_flags(base) == ours
     given = "--xla_force_host_platform_device_count=2"
     assert _xla_flags({**base, "XLA_FLAGS": given}) == f"{given} {ours}"
-    mine = "--xla_cpu_enable_concurrency_optimized_scheduler=true --xla_cpu_max_isa=AVX512"
+    mine = ("--xla_cpu_enable_concurrency_optimized_scheduler=true --xla_cpu_max_isa=AVX512"
+            " --xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0")
     assert _xla_flags({**base, "XLA_FLAGS": mine}) == mine
     assert _xla_flags({**base, "LOCAD_JAX_NO_XLA_FLAGS": "1"}) == ""
 

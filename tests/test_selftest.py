@@ -33,13 +33,15 @@ def test_shipped_fingerprint_is_complete_and_exact():
 def test_bitwise_equality_is_claimed_for_x86_64_cpus_with_avx2_and_the_reference_jax(monkeypatch):
     ref = selftest.load()["machine"]
     avx512 = dict(ref, cpu=dict(ref["cpu"], flags="avx avx2 avx512f fma sse4_2"))
-    monkeypatch.setenv("XLA_FLAGS", locad_jax.CPU_ISA_FLAG)
+    monkeypatch.setenv("XLA_FLAGS", f"{locad_jax.CPU_LOOP_FLAG} {locad_jax.CPU_ISA_FLAG}")
     assert selftest.not_covered(avx512, ref) is None
     assert "AVX2" in selftest.not_covered(dict(ref, cpu={"flags": "avx sse4_2"}), ref)
     assert "x86-64" in selftest.not_covered(dict(ref, machine="aarch64"), ref)
     assert "JAX" in selftest.not_covered(dict(ref, jax="0.0.1"), ref)
     monkeypatch.setenv("XLA_FLAGS", "")
     assert "limited to AVX2" in selftest.not_covered(avx512, ref)
+    monkeypatch.setenv("XLA_FLAGS", locad_jax.CPU_ISA_FLAG)
+    assert "loops" in selftest.not_covered(avx512, ref)
 
 
 @pytest.mark.slow

@@ -3,9 +3,12 @@
 On a CPU, XLA hands reductions, dots and elementwise chains to YNNPACK
 (``xla_cpu_experimental_ynn_fusion_type``). The model's reductions are tiny
 (a window of 30 rows, a dozen quadrature nodes), and through YNNPACK they are
-slow; XLA's own loops are much faster at these sizes (docs/PERFORMANCE.md). The
-option applies to this package's programs only (per-program compiler
-options), only on a CPU, and only where the installed XLA knows it.
+slow; XLA's own loops are much faster at these sizes (docs/PERFORMANCE.md).
+Copy insertion runs its region analysis
+(``xla_cpu_copy_insertion_use_region_analysis``), which leaves out copies of
+loop-carried buffers that the default keeps: the same numbers, fewer copies per
+stride. The options apply to this package's programs only (per-program compiler
+options), only on a CPU, and only where the installed XLA knows them.
 """
 
 import functools
@@ -14,7 +17,8 @@ import os
 import jax
 
 #: XLA options of every program the package compiles on a CPU.
-CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "",
+               "xla_cpu_copy_insertion_use_region_analysis": True}
 
 
 @functools.lru_cache(maxsize=None)

@@ -84,13 +84,39 @@ def _population(keys, params, schedule, p_default, carry, noise, *, config, axes
     """The vmapped population; with a ``mesh``, each device runs its own rows
     (``shard_map``): its loops stop on its own rows, with no step in lock with the others."""
     in_axes = jax.tree_util.tree_unflatten(axes_def, axes_leaves)
-    fn = jax.vmap(functools.partial(run, config=config, checkpoint=checkpoint), in_axes=in_axes)
+    fn = functools.partial(_in_blocks, functools.partial(run, config=config,
+                                                         checkpoint=checkpoint), in_axes)
     if mesh is not None:
         rows = jax.sharding.PartitionSpec(mesh.axis_names[0])
         specs = jax.tree_util.tree_map(lambda a: jax.sharding.PartitionSpec() if a is None
                                        else rows, in_axes, is_leaf=lambda a: a is None)
         fn = jax.shard_map(fn, mesh=mesh, in_specs=specs, out_specs=rows, check_vma=False)
     return fn(keys, params, schedule, p_default, carry, noise)
+
+
+#: Rows a device computes at a time: more rows run as a loop over blocks of this many (a
+#: block's carry stays in the core's cache, and its stride loop is one kernel:
+#: docs/PERFORMANCE.md). A row's bits are the same in any block of a multiple of 8 rows.
+DEVICE_BLOCK_ROWS = 128
+
+
+def _in_blocks(fn, in_axes, *args):
+    """``jax.vmap(fn, in_axes)(*args)``; with more rows than :data:`DEVICE_BLOCK_ROWS`,
+    as ``lax.map`` over blocks of that many rows (the rest as one block of fewer)."""
+    flat_axes, tree = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda a: a is None)
+    parts = tree.flatten_up_to(args)
+    mapped = [i for i, a in enumerate(flat_axes) if a is not None]
+    rows = jax.tree_util.tree_leaves(parts[mapped[0]])[0].shape[0]
+    if rows <= DEVICE_BLOCK_ROWS:
+        return jax.vmap(fn, in_axes=in_axes)(*args)
+
+    def row(xs):
+        full = list(parts)
+        for i, x in zip(mapped, xs):
+            full[i] = x
+        return fn(*tree.unflatten(full))
+
+    return jax.lax.map(row, [parts[i] for i in mapped], batch_size=DEVICE_BLOCK_ROWS)
 
 
 _population_jit = compiler.jit(_population, static_argnames=(

@@ -22,7 +22,7 @@ import sys
 
 import numpy as np
 
-from .. import CPU_ISA_FLAG
+from .. import CPU_ISA_FLAG, CPU_LOOP_FLAG
 
 #: (experiment, strides; None: the experiment's own).
 CASES = (("classic-split-belt", 1200), ("exo-positive", None))
@@ -109,16 +109,18 @@ def differences(now: dict, ref: dict) -> list:
 
 def not_covered(here: dict, ref: dict) -> str | None:
     """Why bitwise equality with the reference is not claimed for machine ``here``
-    (None: it is: an x86-64 CPU with AVX2 and FMA, XLA's code limited to AVX2 as the
-    package's import sets it, the reference's JAX and jaxlib)."""
+    (None: it is: an x86-64 CPU with AVX2 and FMA, XLA's code limited to AVX2 and its
+    loops compiled as the package's import sets them, the reference's JAX and jaxlib)."""
     flags = here["cpu"].get("flags", "").split()
     if here["machine"].lower() not in ("x86_64", "amd64"):
         return f"not an x86-64 CPU ({here['machine']})"
     if not {"avx2", "fma"} <= set(flags):
         return "a CPU without AVX2 and FMA"
-    if CPU_ISA_FLAG.lstrip("-") not in os.environ.get("XLA_FLAGS", ""):
-        return (f"XLA's code is not limited to AVX2 (XLA_FLAGS lacks {CPU_ISA_FLAG}: "
-                "JAX started before locad_jax was imported, or LOCAD_JAX_NO_XLA_FLAGS is set)")
+    for flag, what in ((CPU_ISA_FLAG, "XLA's code is not limited to AVX2"),
+                       (CPU_LOOP_FLAG, "XLA's loops are not compiled as the package sets")):
+        if flag.lstrip("-") not in os.environ.get("XLA_FLAGS", ""):
+            return (f"{what} (XLA_FLAGS lacks {flag}: JAX started before locad_jax was "
+                    "imported, or LOCAD_JAX_NO_XLA_FLAGS is set)")
     if (here["jax"], here["jaxlib"]) != (ref["jax"], ref["jaxlib"]):
         return f"another JAX (the reference's: jax {ref['jax']}, jaxlib {ref['jaxlib']})"
     return None

@@ -44,11 +44,12 @@ learning_rate = [4e-5, 8e-5, 1.2e-4, 2.4e-4]
 
 
 def _child(argv: list, env: dict | None = None) -> tuple:
-    """Run ``python argv`` (environment: ours with ``env``) to completion:
-    ``(wall s, peak resident MB, stdout)``."""
+    """Run ``python argv`` to completion (environment: ours less a JAX cache folder, with
+    ``env``): ``(wall s, peak resident MB, stdout)``."""
     t0 = time.perf_counter()
+    base = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}  # ours only
     proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+                            stderr=subprocess.PIPE, text=True, env={**base, **(env or {})})
     out, err = proc.communicate()
     wall = time.perf_counter() - t0
     if proc.returncode:

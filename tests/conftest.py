@@ -1,7 +1,17 @@
+import atexit
 import gc
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("LOCAD_NO_COMPILE_CACHE", "1")   # tests never write the user's cache
+# JAX's persistent compilation cache in a folder of this test run's own (made by the first
+# process, inherited by pytest-xdist's workers and the commands the tests start; removed
+# when that process exits): a program compiled once (in 1 s or more) is loaded by the
+# later modules and commands that need it.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="locad-tests-")
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 import locad_jax  # noqa: E402,F401  (first: its XLA flags apply to the tests' backend, as to users')
 import jax  # noqa: E402

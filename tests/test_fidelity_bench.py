@@ -1,7 +1,10 @@
 """The fidelity script uses the golden tests' tolerances; the bench reports device and ratio."""
 
 import importlib.util
+import json
 import os
+import subprocess
+import sys
 
 import jax
 import pytest
@@ -38,6 +41,18 @@ def test_bench_device_and_speedup():
     # the bounds are loose.
     assert abs(bench.speedup(1 / 0.62) - 1.0) < 1e-12
     assert abs(bench.speedup(100_000) - 62_000) < 1e-6
+
+
+def test_the_bench_compiles_even_where_jax_has_a_cache(tmp_path):
+    """``compile_s`` is a compilation's time: a JAX cache named in the environment is
+    neither read nor written (run twice: a second run would otherwise load the first's)."""
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path)}
+    cmd = [sys.executable, "-m", "locad_jax.tools.bench", "--sizes", "1", "--strides", "12",
+           "--repeats", "1", "--json"]
+    for _ in range(2):
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+        assert json.loads(out.strip().splitlines()[-1])[0]["compile_s"] > 0
+    assert os.listdir(tmp_path) == []
 
 
 def test_bench_compile_times_one_experiment_per_program_kind():

@@ -104,6 +104,32 @@ def test_the_entry_used_most_recently_is_loaded_ahead_and_taken_by_its_call(cach
     assert programs._EARLY == [None, None]
 
 
+def test_a_command_s_prologue_starts_loading_its_program(tmp_path, monkeypatch):
+    """``locad run`` names its program to :func:`locad_jax.cli.commands.start`, which starts
+    loading the entry used last as soon as the cache is set up (before the command's own
+    imports and rows)."""
+    import argparse
+
+    from locad_jax.cli import commands
+
+    entry = tmp_path / "locad_jax" / "programs" / "population-0123.pkl"
+    entry.parent.mkdir(parents=True)
+    entry.write_bytes(b"not a program")          # its load fails in the thread: not awaited
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("LOCAD_NO_COMPILE_CACHE", "0")
+    args = argparse.Namespace(out=str(tmp_path / "out"), no_compile_cache=False, devices=None)
+    kept = {k: jax.config.values[k] for k in ("jax_compilation_cache_dir",
+                                              "jax_persistent_cache_min_compile_time_secs")}
+    try:
+        commands.start(args, "run", program="population")
+        assert programs._EARLY[0] == str(entry)
+    finally:
+        programs.use(None)
+        programs._EARLY[:] = [None, None]
+        for k, v in kept.items():
+            jax.config.update(k, v)
+
+
 def test_an_entry_loaded_ahead_for_another_call_is_forgotten(cache):
     reference, forty, forty_one = _two_entries(cache)
     os.utime(forty, (1000, 1000))

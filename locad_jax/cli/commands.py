@@ -54,12 +54,19 @@ def compile_cache(args) -> str | None:
     return folder
 
 
-def start(args, name: str) -> tuple:
+def start(args, name: str, program: str | None = None) -> tuple:
     """The prologue after a command's own checks: ``(out, compile cache folder)``; the
-    output folder (``--out`` or ``runs/NAME-<timestamp>``) is checked, JAX set up."""
+    output folder (``--out`` or ``runs/NAME-<timestamp>``) is checked, JAX set up, and
+    the cached ``program`` used last (a name of :mod:`locad_jax.numerics.programs`)
+    starts loading in a thread while the command imports and prepares the rest."""
     out = default_out(name) if args.out is None else args.out
     check_out(out)
-    return out, compile_cache(args)
+    cache = compile_cache(args)
+    if program is not None:
+        from ..numerics import programs
+
+        programs.load_recent(program)
+    return out, cache
 
 
 @contextlib.contextmanager
@@ -121,7 +128,7 @@ def cmd_run(args):
     check_selected(Config(**exp.config), exp.params(**overrides))
     check_memory(args.max_memory, participants, n_strides,
                  f"--participants {participants} x --strides {n_strides}")
-    out, _ = start(args, exp.name)
+    out, _ = start(args, exp.name, program="population")
     from concurrent.futures import ThreadPoolExecutor
 
     from ..workflows import plots, runner, summary, writing

@@ -239,7 +239,7 @@ def _integrate(theta0, omega0, t0, theta1, belt, schedule, forces, config,
             k, state = c[0], _unpack(*c[1:])
             return (k + 1, *_pack(seg(state, last=k == n_seg - 1)))
 
-        out = jax.lax.while_loop(lambda c: (c[0] < n_seg) & ~c[2][..., 1], body,
+        out = jax.lax.while_loop(lambda c: (c[0] < n_seg) & ~_unpack(*c[1:]).done, body,
                                  (jnp.asarray(0, jnp.int32), *_pack(state)))
         state = _unpack(*out[1:])
     else:

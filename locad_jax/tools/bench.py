@@ -8,7 +8,8 @@ throughput at the best time and the process's peak resident memory.
 ``--json`` ends the output with a JSON list. Each figure comes with its
 ratio to the authors' release under GNU Octave (:data:`RELEASE_S_PER_STRIDE`
 per stride for one participant): the speed-up factor. The device (kind,
-platform, count) and the float type are printed and in every JSON row.
+platform, count) and the float type are printed and in every JSON row. JAX's persistent
+compilation cache is off here, so the compile time is a compilation's.
 
 One participant runs through :func:`locad_jax.population.simulation.simulate` (what one
 participant's run is), larger sizes through ``simulate_population``. On a CPU
@@ -118,6 +119,7 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=None,
                     help="CPU devices to split a population over (default: one per core)")
     args = ap.parse_args(argv)
+    jax.config.update("jax_enable_compilation_cache", False)   # compile times: compiled here
     try:
         compiler.use_cpu_devices(args.devices)
     except ValueError as err:

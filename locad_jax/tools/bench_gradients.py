@@ -112,6 +112,7 @@ def main(argv=None):
     ap.add_argument("--temperatures", default="0,0.01", help="Config.relax values (0: exact)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    jax.config.update("jax_enable_compilation_cache", False)   # compile times: compiled here
     out = {"timing": [], "roughness": []}
     parts = a.parts.split(",")
     if "timing" in parts:

@@ -156,6 +156,20 @@ def test_parameter_tree_names_shapes_and_ranges():
                     lj.Config(n_strides=2))
 
 
+def test_parameters_survive_pickling_and_copying():
+    """A run's result (its Params) goes through pickle (Dask, multiprocessing) and copy."""
+    import copy
+    import pickle
+
+    p = lj.replace_params(lj.Params(), **{"exo.magnitude": 0.3, "learning_rate": 2e-4})
+    for q in (pickle.loads(pickle.dumps(p)), copy.deepcopy(p), copy.copy(p)):
+        assert q._fields == p._fields and q.exo.magnitude == 0.3 and q.learning_rate == 2e-4
+        for a, b in zip(jax.tree_util.tree_leaves(q), jax.tree_util.tree_leaves(p)):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(AttributeError, match="no field 'nope'"):
+        pickle.loads(pickle.dumps(p)).nope
+
+
 def test_gains_are_a_parameter():
     cfg = lj.Config(n_strides=4)
     a = lj.simulate(KEY, lj.Params(gain_scaling=0.5), TIED, cfg)

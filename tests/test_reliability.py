@@ -24,6 +24,7 @@ from locad_jax.workflows import plots, summary
 from locad_jax.workflows import runner
 from locad_jax.workflows import sweep
 from locad_jax.workflows import writing
+from locad_jax.workflows import table
 from locad_jax.workflows.table import columns, columns_markdown, population_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -131,6 +132,24 @@ def test_summary_and_figure_show_falls_and_keep_every_panel(short, monkeypatch):
     assert {"baseline", "adaptation", "post-adaptation"} <= labels
     title = figs[0]._suptitle.get_text()
     assert "--set gain_scaling=0.5" in title and "1 fell" in title
+
+
+def test_figure_quartiles_are_pandas_quantiles_per_stride(short):
+    """The figure reads a run's table as a (participants, strides) array; the bands are
+    pandas' per-stride quantiles of it (NaN rows left out: a fall, stride 0's stance times)."""
+    _, _, df = _mixed_population(short)
+    for col in ("step_length_asymmetry", "step_time_asymmetry", "energy_rate"):
+        want = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
+        for table in (df, df.sample(frac=1.0, random_state=0)):   # a run's, then any order
+            strides, q = plots.quartiles(table, col)
+            np.testing.assert_array_equal(strides, want.index)
+            # the same linear interpolation between the same order statistics, written
+            # two ways (numpy, pandas): a few ulps
+            np.testing.assert_allclose(q, want.to_numpy().T, rtol=1e-13, atol=1e-15)
+    assert np.isnan(plots.quartiles(df, "step_time_asymmetry")[1][:, 0]).all()
+    assert table.run_shape(df) == (3, 80)
+    twice = pd.concat([df[df.participant == 0]] * 2)       # one participant, strides again
+    assert table.run_shape(twice) is None and table.run_shape(df.iloc[:0]) is None
 
 
 def test_noisy_belts_are_plotted_as_the_population_spread(monkeypatch):
@@ -414,6 +433,19 @@ def test_sensitivity_figures_log_axis_title_and_undefined_note(monkeypatch):
     assert ax[0].get_xscale() == "symlog" and "sweep lr" in figs[0]._suptitle.get_text()
     assert any("undefined" in t.get_text() for t in ax[1].texts)   # no post-adaptation phase
     assert [t.get_text() for t in ax[0].get_xticklabels()] == ["0", "1e-05", "0.0001", "0.001"]
+
+
+def test_parquet_dictionary_encodes_labels_and_flags_not_floats(tmp_path):
+    df = pd.DataFrame({"participant": np.repeat(np.arange(3), 4), "stride": np.tile(
+        np.arange(4, dtype=np.int32), 3), "energy_rate": np.linspace(0.05, 0.1, 12),
+        "fallen": np.zeros(12, bool), "phase": ["baseline"] * 6 + ["adaptation"] * 6})
+    path = tmp_path / "t.parquet"
+    writing.write_parquet(df, path, {"energy_rate": {"unit": "u", "description": "d"}})
+    meta = pq.ParquetFile(path).metadata.row_group(0)
+    dictionary = {meta.column(i).path_in_schema for i in range(meta.num_columns)
+                  if any("DICTIONARY" in e for e in meta.column(i).encodings)}
+    assert dictionary == {"participant", "stride", "phase"}     # (Parquet's booleans: bits)
+    pd.testing.assert_frame_equal(pd.read_parquet(path), df)
 
 
 # --- 10: columns ------------------------------------------------------------------

@@ -408,6 +408,29 @@ def test_implausible_gait_flags_asymmetry_or_energy_far_outside_walking():
     assert implausible_gait(pd.concat(rows)).tolist() == [False, True, True]
 
 
+def test_implausible_gait_of_a_run_s_table_is_that_of_its_rows_in_any_order():
+    """A run's table is read as (participants, strides) arrays; any other by groups."""
+    import pandas as pd
+
+    from locad_jax.workflows.summary import implausible_gait
+
+    rng = np.random.default_rng(0)
+    n, P = 120, 8
+    fall = np.array([n, n, 30, 0, 70, n, 10, n])            # first fallen stride (n: none)
+    asym = rng.normal(0.0, 0.4, (P, n)) + np.linspace(0, 1, P)[:, None] * (np.arange(n) > 60)
+    energy = 0.07 * np.exp(rng.normal(0, 0.2, (P, n))) * np.where(
+        np.arange(P)[:, None] % 3 == 1, 1 + 10 * (np.arange(n) > 60), 1)
+    fallen = np.arange(n) >= fall[:, None]
+    df = pd.DataFrame({"participant": np.repeat(np.arange(P) + 5, n),
+                       "stride": np.tile(np.arange(n), P), "fallen": fallen.ravel(),
+                       "step_length_asymmetry": np.where(fallen, np.nan, asym).ravel(),
+                       "energy_rate": np.where(fallen, np.nan, energy).ravel()})
+    run = implausible_gait(df)
+    rows = implausible_gait(df.sample(frac=1.0, random_state=1))
+    pd.testing.assert_series_equal(run, rows)
+    assert run.index.tolist() == [5, 6, 7, 9, 10, 11, 12] and 0 < run.sum() < len(run)
+
+
 @pytest.mark.slow
 def test_task_error_a_drift_after_the_split_is_flagged():
     """Task error a, after the split on tied belts, drifts to an asymmetry near 1 and an

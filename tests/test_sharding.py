@@ -98,6 +98,10 @@ def test_the_runner_copies_a_chunk_s_rows_into_its_own_pages():
     runner.copy_rows(dst, x, 1, 2)
     np.testing.assert_array_equal(dst[1:5, 2:5], np.asarray(x))
     assert (dst[0] == -1).all() and (dst[5] == -1).all() and (dst[:, :2] == -1).all()
+    # each entry of the trailing axes is one contiguous plane (a table column is a view)
+    assert dst[..., 1].flags.c_contiguous and np.shares_memory(dst[..., 1].reshape(-1), dst)
+    four = runner.host_array((4, 3, 2, 2), np.float64)
+    assert four.shape == (4, 3, 2, 2) and four[..., 1, 0].flags.c_contiguous
     assert runner.host_array((0, 3), bool).shape == (0, 3)
     assert runner.host_array((2, 3), bool).dtype == bool
 

@@ -83,7 +83,12 @@ class Params:
     def _fields(self) -> tuple:
         return self._names
 
+    def __reduce__(self):
+        return Params._make, (self._names, self._values)
+
     def __getattr__(self, name):
+        if name in Params.__slots__:        # not yet set: while unpickling or copying
+            raise AttributeError(name)
         try:
             return self._values[self._names.index(name)]
         except ValueError:

@@ -11,14 +11,43 @@ import numpy as np
 
 from ..model import constants as C
 from . import writing
+from .table import run_shape
 
 
 def _band(ax, df, col, color, **kw):
     if df.empty:   # every participant fell at stride 0
         return
-    q = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
-    ax.fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.3, lw=0)
-    ax.plot(q.index, q[0.5], color=color, lw=1, **kw)
+    strides, q = quartiles(df, col)
+    ax.fill_between(strides, q[0], q[2], color=color, alpha=0.3, lw=0)
+    ax.plot(strides, q[1], color=color, lw=1, **kw)
+
+
+def quartiles(df, col):
+    """``(strides (S,), quartiles (3, S))``: the 25th, 50th and 75th percentiles of
+    ``col`` over each stride's rows, NaN left out (linear interpolation, as pandas').
+    A run's table (participants in order, each with the same strides) is read as one
+    (participants, strides) array; any other is grouped by stride."""
+    shape = run_shape(df)
+    if shape is not None:
+        return (df["stride"].to_numpy()[:shape[1]],
+                _quartiles(df[col].to_numpy(np.float64).reshape(shape).T))
+    q = df.groupby("stride")[col].quantile(list(_QUARTILES)).unstack()
+    return q.index.to_numpy(), q.to_numpy().T
+
+
+_QUARTILES = (0.25, 0.5, 0.75)
+
+
+def _quartiles(x):
+    """(3, S) quartiles of each row of ``x`` (S, P), NaN left out (all NaN: NaN): pandas'
+    linear interpolation, vectorised (``np.nanquantile`` loops over the rows in Python)."""
+    x = np.sort(x, axis=1)                                   # NaN last
+    n = np.count_nonzero(~np.isnan(x), axis=1)
+    pos = np.asarray(_QUARTILES)[:, None] * np.maximum(n - 1, 0)
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+    a, b = np.take_along_axis(x, lo.T, 1).T, np.take_along_axis(x, hi.T, 1).T
+    return np.where(n > 0, a + (b - a) * (pos - lo), np.nan)
 
 
 def _phases(ax_top, axes, df):
@@ -128,7 +157,7 @@ def save_panels(df, exp, path, overrides=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    walking = df[~df.fallen]
+    walking = df[~df.fallen] if df.fallen.any() else df
     n_part = df.participant.nunique()
     fall_at = df[df.fallen].groupby("participant")["stride"].min()
     extra = [p for p in EXTRA_PANELS if p.when(df, exp)]

@@ -117,24 +117,33 @@ def chunk_size(n: int, multiple: int = 1, target: int = CHUNK_STRIDES) -> int:
 
 
 def host_array(shape: tuple, dtype) -> np.ndarray:
-    """An uninitialised numpy array of ``shape`` in pages of its own (an anonymous memory
-    map, ordinary pages), taken from the memory :func:`reserve` faulted in while it lasts.
+    """An uninitialised numpy array of ``shape`` (rows, strides, ...) in pages of its own (an
+    anonymous memory map, ordinary pages), taken from the memory :func:`reserve` faulted in
+    while it lasts. Each entry of the trailing axes is one contiguous (rows, strides) plane
+    (``a[..., j]`` is C-contiguous), so a table's column of that entry is a view, not a copy.
     numpy marks its large arrays for transparent huge pages; where the kernel must compact
     memory to find one at the first touch (``defrag`` ``madvise``, Linux's default) that
     first touch stalled, a second for a fresh run's records (docs/PERFORMANCE.md)."""
     dtype = np.dtype(dtype)
+    shape = tuple(shape)
+    planes = (int(np.prod(shape[2:], dtype=np.int64)),) + shape[:2]
     n = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     if n == 0 or not hasattr(mmap, "MAP_PRIVATE"):
-        return np.empty(shape, dtype)
-    with _RESERVED_LOCK:
-        future, used, _ = _RESERVED
-        if future is not None:
-            buf = future.result()
-            if used + n <= len(buf):
-                _RESERVED[1] = used + -(-n // 64) * 64
-                return np.frombuffer(buf, dtype, n // dtype.itemsize, used).reshape(shape)
-            _RESERVED[:] = [None, 0, 0]            # too small for what is asked: let it go
-    return np.frombuffer(_mapped(n), dtype).reshape(shape)
+        flat = np.empty(planes, dtype)
+    else:
+        flat = None
+        with _RESERVED_LOCK:
+            future, used, _ = _RESERVED
+            if future is not None:
+                buf = future.result()
+                if used + n <= len(buf):
+                    _RESERVED[1] = used + -(-n // 64) * 64
+                    flat = np.frombuffer(buf, dtype, n // dtype.itemsize, used)
+                else:
+                    _RESERVED[:] = [None, 0, 0]    # too small for what is asked: let it go
+        if flat is None:
+            flat = np.frombuffer(_mapped(n), dtype)
+    return np.moveaxis(flat.reshape(planes), 0, -1).reshape(shape)
 
 
 #: Host memory being faulted in for a run's records (:func:`reserve`):

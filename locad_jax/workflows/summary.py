@@ -1,12 +1,14 @@
 """What a run says about itself: the summary printed after ``locad run`` and its ``run.json``."""
 
 import sys
+import warnings
 
 import numpy as np
 
 from .. import __version__
 from ..model import constants as C
 from ..model.params import flat_params
+from .table import run_shape
 from .variability import text
 
 
@@ -131,6 +133,10 @@ def implausible_gait(df):
     above :data:`IMPLAUSIBLE_ASYMMETRY` or a median ``energy_rate`` above
     :data:`IMPLAUSIBLE_ENERGY` times their first strides' median: a model state outside
     human walking, which a figure of medians would show as a silent curve."""
+    shape = run_shape(df)
+    walk = None if shape is None else ~df.fallen.to_numpy().reshape(shape)
+    if walk is not None and not (walk[:, 1:] & ~walk[:, :-1]).any():   # walking, then fallen
+        return _implausible_in_run(df, walk)
     walking = df.loc[~df.fallen, ["participant", "stride", "energy_rate",
                                   "step_length_asymmetry"]].sort_values(["participant", "stride"])
     walking["step_length_asymmetry"] = walking.step_length_asymmetry.abs()
@@ -140,6 +146,31 @@ def implausible_gait(df):
     odd = ((last.step_length_asymmetry > IMPLAUSIBLE_ASYMMETRY)
            | (last.energy_rate > IMPLAUSIBLE_ENERGY * first))
     return odd.rename_axis(None).astype(bool)
+
+
+def _implausible_in_run(df, walk):
+    """:func:`implausible_gait` of a run's table (:func:`~locad_jax.workflows.table.run_shape`)
+    whose participants walk (``walk``, (P, R) bool) until they fall."""
+    import pandas as pd
+
+    n = walk.sum(axis=1)
+    w = np.arange(IMPLAUSIBLE_WINDOW)
+
+    def median(col, start):
+        x = df[col].to_numpy(np.float64).reshape(walk.shape)
+        j = start[:, None] + w
+        x = np.where(j < n[:, None], np.take_along_axis(x, np.minimum(j, x.shape[1] - 1), 1),
+                     np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)      # no walking stride: NaN
+            return np.nanmedian(np.abs(x) if col == "step_length_asymmetry" else x, axis=1)
+
+    last = np.maximum(n - IMPLAUSIBLE_WINDOW, 0)
+    odd = ((median("step_length_asymmetry", last) > IMPLAUSIBLE_ASYMMETRY)
+           | (median("energy_rate", last) > IMPLAUSIBLE_ENERGY
+              * median("energy_rate", np.zeros_like(n))))
+    ids = df["participant"].to_numpy()[::walk.shape[1]]
+    return pd.Series(odd[n > 0], index=ids[n > 0], dtype=bool)
 
 
 def run_warnings(exp, res, n_strides, df=None) -> list:

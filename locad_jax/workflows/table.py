@@ -151,10 +151,10 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
     of the records given (v_belt1, v_belt2, cost, fallen, p_1..p_8 and any
     component's), the measures of :func:`locad_jax.workflows.measures.per_stride`
     and phase (when ``protocol`` is given). From a participant's fall on,
-    every column but participant, stride, fallen and phase is NaN. The
-    measures are computed in the runner's blocks of participants
-    (:func:`locad_jax.workflows.blocks.block_index`), so a participant's numbers
-    do not depend on the population size.
+    every column but participant, stride, fallen and phase is NaN. A record's
+    column may share memory with ``records``. The measures are computed in the
+    runner's blocks of participants (:func:`locad_jax.workflows.blocks.block_index`),
+    so a participant's numbers do not depend on the population size.
     """
     import jax
     import pandas as pd
@@ -183,7 +183,8 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
         entries = [a] if not record.shape else [a[..., j] for j in range(record.shape[-1])]
         for column, v in zip(record.columns, entries):
             if column is not None:
-                cols[column.name] = np.array(v, float).reshape(-1)     # the table's own
+                # a view where the entry is one contiguous plane (the runner's records)
+                cols[column.name] = np.asarray(v, np.float64).reshape(-1)
     if fallen.any():
         for k in cols:
             if k not in ("participant", "stride"):
@@ -199,6 +200,21 @@ def population_table(records: dict, strides, protocol: Protocol | None = None,
         codes[fallen] = len(labels)
         df["phase"] = _strings(codes, labels + ["fallen"])
     return df
+
+
+def run_shape(df) -> tuple | None:
+    """``(participants, strides)`` where ``df`` is laid out as a run's table (its
+    participants in order, each with the same increasing strides), so that each column
+    reshapes to a (participants, strides) array; None otherwise."""
+    s, p = df["stride"].to_numpy(), df["participant"].to_numpy()
+    if not len(s):
+        return None
+    n_part = int(np.count_nonzero(p[1:] != p[:-1])) + 1
+    n = len(s) // n_part
+    if n_part * n != len(s) or not np.all(p[1:] >= p[:-1]) or not np.all(
+            s[1:n] > s[:n - 1]) or not (s.reshape(n_part, n) == s[:n]).all():
+        return None
+    return n_part, n
 
 
 def _strings(codes, labels):

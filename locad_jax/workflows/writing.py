@@ -26,7 +26,9 @@ def write_parquet(df, path, columns: dict | None = None, metadata: dict | None =
     ``columns`` (``{column: {"unit", "description"}}``) goes into the schema
     metadata as JSON under ``b"locad.columns"`` and into each field's metadata
     (``b"unit"``, ``b"description"``); ``metadata`` (``{name: text}``) adds
-    further schema metadata.
+    further schema metadata. Only the columns that are not floating point are
+    dictionary-encoded (labels, indices, flags): a column of distinct floats would fill a
+    dictionary only to fall back to plain encoding, at more than twice the writing time.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -41,7 +43,8 @@ def write_parquet(df, path, columns: dict | None = None, metadata: dict | None =
     if metadata:
         table = table.replace_schema_metadata(
             {**(table.schema.metadata or {}), **{k.encode(): v.encode() for k, v in metadata.items()}})
-    _atomic(path, lambda tmp: pq.write_table(table, tmp))
+    dictionary = [f.name for f in table.schema if not pa.types.is_floating(f.type)]
+    _atomic(path, lambda tmp: pq.write_table(table, tmp, use_dictionary=dictionary))
 
 
 def json_safe(obj):

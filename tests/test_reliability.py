@@ -140,8 +140,8 @@ def test_figure_quartiles_are_pandas_quantiles_per_stride(short):
     _, _, df = _mixed_population(short)
     for col in ("step_length_asymmetry", "step_time_asymmetry", "energy_rate"):
         want = df.groupby("stride")[col].quantile([0.25, 0.5, 0.75]).unstack()
-        for table in (df, df.sample(frac=1.0, random_state=0)):   # a run's, then any order
-            strides, q = plots.quartiles(table, col)
+        for rows in (df, df.sample(frac=1.0, random_state=0)):   # a run's, then any order
+            strides, q = plots.quartiles(rows, col)
             np.testing.assert_array_equal(strides, want.index)
             # the same linear interpolation between the same order statistics, written
             # two ways (numpy, pandas): a few ulps

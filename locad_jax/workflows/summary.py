@@ -156,19 +156,20 @@ def _implausible_in_run(df, walk):
     n = walk.sum(axis=1)
     w = np.arange(IMPLAUSIBLE_WINDOW)
 
-    def median(col, start):
-        x = df[col].to_numpy(np.float64).reshape(walk.shape)
+    def median(x, start):
+        """Each row's median over its walking strides ``start .. start + window - 1``."""
         j = start[:, None] + w
         x = np.where(j < n[:, None], np.take_along_axis(x, np.minimum(j, x.shape[1] - 1), 1),
                      np.nan)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)      # no walking stride: NaN
-            return np.nanmedian(np.abs(x) if col == "step_length_asymmetry" else x, axis=1)
+            return np.nanmedian(x, axis=1)
 
+    asym = np.abs(df["step_length_asymmetry"].to_numpy(np.float64)).reshape(walk.shape)
+    energy = df["energy_rate"].to_numpy(np.float64).reshape(walk.shape)
     last = np.maximum(n - IMPLAUSIBLE_WINDOW, 0)
-    odd = ((median("step_length_asymmetry", last) > IMPLAUSIBLE_ASYMMETRY)
-           | (median("energy_rate", last) > IMPLAUSIBLE_ENERGY
-              * median("energy_rate", np.zeros_like(n))))
+    odd = ((median(asym, last) > IMPLAUSIBLE_ASYMMETRY)
+           | (median(energy, last) > IMPLAUSIBLE_ENERGY * median(energy, np.zeros_like(n))))
     ids = df["participant"].to_numpy()[::walk.shape[1]]
     return pd.Series(odd[n > 0], index=ids[n > 0], dtype=bool)
 

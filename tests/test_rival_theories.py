@@ -420,6 +420,10 @@ def test_implausible_gait_of_a_run_s_table_is_that_of_its_rows_in_any_order():
     asym = rng.normal(0.0, 0.4, (P, n)) + np.linspace(0, 1, P)[:, None] * (np.arange(n) > 60)
     energy = 0.07 * np.exp(rng.normal(0, 0.2, (P, n))) * np.where(
         np.arange(P)[:, None] % 3 == 1, 1 + 10 * (np.arange(n) > 60), 1)
+    # 26 of the last 50 walking strides far from symmetry (before a fall at 70, and at the
+    # end): flagged only by the window that ends at the last walking stride
+    asym[4], asym[7] = 0.0, 0.0
+    asym[4, 70 - 26:70], asym[7, n - 26:] = 0.9, 0.9
     fallen = np.arange(n) >= fall[:, None]
     df = pd.DataFrame({"participant": np.repeat(np.arange(P) + 5, n),
                        "stride": np.tile(np.arange(n), P), "fallen": fallen.ravel(),
@@ -429,6 +433,7 @@ def test_implausible_gait_of_a_run_s_table_is_that_of_its_rows_in_any_order():
     rows = implausible_gait(df.sample(frac=1.0, random_state=1))
     pd.testing.assert_series_equal(run, rows)
     assert run.index.tolist() == [5, 6, 7, 9, 10, 11, 12] and 0 < run.sum() < len(run)
+    assert run[9] and run[12]
 
 
 @pytest.mark.slow
